@@ -1,0 +1,216 @@
+"""Simulator parameters, one dataclass per physical effect.
+
+A field given as a two-element list ``[lo, hi]`` is a *range*: it is drawn uniformly once per
+sweep (domain randomisation); a scalar is used as is. ``configs/sim/default.yaml`` mirrors these
+defaults field by field (a test keeps them equal).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from typing import Any, Sequence, Union
+
+import numpy as np
+
+Range = Union[float, Sequence[float]]
+
+
+def draw(rng: np.random.Generator, spec: Range) -> float:
+    """Draw a value from a scalar or a ``[lo, hi]`` range."""
+    if isinstance(spec, (int, float)):
+        return float(spec)
+    lo, hi = spec
+    return float(rng.uniform(lo, hi))
+
+
+@dataclass
+class ProbeConfig:
+    """Linear probe and field of view (paper: 12L3, 51.3 mm footprint, 50 mm depth)."""
+
+    width_mm: float = 51.3
+    depth_mm: float = 50.0
+    lens_offset_mm: float = 0.0
+    center_frequency_mhz: float = 6.7
+
+
+@dataclass
+class ElevationConfig:
+    """Elevational beam profile (slice thickness): FWHM ``W(z)`` of a two-way Gaussian profile."""
+
+    focus_depth_mm: Range = field(default_factory=lambda: [18.0, 30.0])
+    width_at_focus_mm: Range = field(default_factory=lambda: [0.8, 2.5])
+    width_at_skin_mm: Range = field(default_factory=lambda: [2.5, 4.0])
+
+
+@dataclass
+class SpeckleConfig:
+    """Speckle from a complex Gaussian scatterer field (Rayleigh envelope)."""
+
+    decorrelation: float = 0.15  # fraction of fresh scatterers per frame of a static-probe sweep
+    electronic_noise: float = 0.02  # complex receiver noise, before TGC, relative to tissue
+
+
+@dataclass
+class PSFConfig:
+    """Separable Gaussian point-spread function; the lateral width is narrowest at the transmit focus."""
+
+    axial_fwhm_mm: Range = field(default_factory=lambda: [0.25, 0.35])
+    lateral_fwhm_focus_mm: Range = field(default_factory=lambda: [0.35, 0.45])
+    lateral_fwhm_far_mm: Range = field(default_factory=lambda: [0.5, 0.7])
+
+
+@dataclass
+class AttenuationConfig:
+    """Depth attenuation ``10^(-alpha f 2z / 20)`` and the time-gain compensation that undoes it."""
+
+    alpha_db_cm_mhz: Range = field(default_factory=lambda: [0.4, 0.7])
+    tgc_residual_db: Range = field(default_factory=lambda: [3.0, 6.0])  # peak of the smooth TGC error
+
+
+@dataclass
+class FocalZoneConfig:
+    """Transmit focal zone: a brighter band around the focal depth."""
+
+    depth_mm: Range = field(default_factory=lambda: [25.0, 32.0])
+    gain_db: Range = field(default_factory=lambda: [1.0, 3.0])
+    width_mm: float = 8.0
+
+
+@dataclass
+class LogCompressionConfig:
+    """Log compression to 8 bits over a dynamic range; unit-echogenicity tissue maps to ``tissue_grey``."""
+
+    dynamic_range_db: Range = field(default_factory=lambda: [50.0, 80.0])
+    tissue_grey: Range = field(default_factory=lambda: [30.0, 55.0])
+
+
+@dataclass
+class TissueConfig:
+    """Tissue layers separated by smooth boundaries, each layer with its own echogenicity."""
+
+    n_layers: Sequence[int] = field(default_factory=lambda: [3, 6])
+    layer_contrast_db: float = 5.0  # std of the per-layer echogenicity offset
+    boundary_tilt_deg: float = 12.0  # std of boundary tilt
+    boundary_waviness_mm: Range = field(default_factory=lambda: [0.0, 1.5])
+    near_field_clutter: Range = field(default_factory=lambda: [0.0, 1.5])  # bright band under the probe face
+
+
+@dataclass
+class FasciaConfig:
+    """Specular fascia: thin, broken bright sheets, the main false positives of real images."""
+
+    count: Sequence[int] = field(default_factory=lambda: [2, 6])
+    thickness_mm: Range = field(default_factory=lambda: [0.2, 0.8])
+    length_mm: Range = field(default_factory=lambda: [10.0, 50.0])
+    tilt_deg_std: float = 10.0
+    amplitude: Range = field(default_factory=lambda: [8.0, 30.0])  # relative to unit tissue
+    gap_fraction: Range = field(default_factory=lambda: [0.0, 0.35])
+    needle_parallel_fraction: float = 0.3  # share of fascia tilted like the needle (hard negatives)
+
+
+@dataclass
+class HypoechoicConfig:
+    """Hypoechoic regions: cysts (spheres) and vessels (tubes)."""
+
+    count: Sequence[int] = field(default_factory=lambda: [0, 3])
+    radius_mm: Range = field(default_factory=lambda: [1.5, 6.0])
+    echogenicity: Range = field(default_factory=lambda: [0.03, 0.3])
+    vessel_fraction: float = 0.5
+    posterior_enhancement: float = 0.3
+
+
+@dataclass
+class DistractorConfig:
+    """Straight needle-like bright rods that are not the needle."""
+
+    count: Sequence[int] = field(default_factory=lambda: [0, 2])
+    length_mm: Range = field(default_factory=lambda: [5.0, 15.0])
+    diameter_mm: Range = field(default_factory=lambda: [0.3, 0.8])
+    amplitude: Range = field(default_factory=lambda: [10.0, 30.0])
+
+
+@dataclass
+class NeedleConfig:
+    """A straight steel needle: specular shaft, bright tip, comet-tail reverberation, acoustic shadow."""
+
+    gauge: Sequence[int] = field(default_factory=lambda: [18, 22])
+    insertion_angle_deg: Range = field(default_factory=lambda: [10.0, 50.0])
+    shaft_amplitude: Range = field(default_factory=lambda: [30.0, 80.0])  # at normal incidence, vs tissue
+    shaft_min_fraction: Range = field(default_factory=lambda: [0.15, 0.45])  # s_min of S(beta)
+    shaft_beta0_deg: Range = field(default_factory=lambda: [5.0, 10.0])
+    tip_amplitude: Range = field(default_factory=lambda: [20.0, 50.0])
+    reverb_ratio: Range = field(default_factory=lambda: [0.3, 0.6])
+    reverb_count: int = 4
+    shadow_factor: Range = field(default_factory=lambda: [0.3, 0.7])
+    entry_margin_mm: Range = field(default_factory=lambda: [0.0, 10.0])  # skin entry beyond the footprint
+    max_tip_depth_mm: Range = field(default_factory=lambda: [25.0, 45.0])
+
+
+@dataclass
+class InsertionSweepConfig:
+    """Insertion mode: a static probe, the needle advancing frame by frame."""
+
+    no_needle_fraction: float = 0.1  # sweeps with no needle at all
+    pre_entry_frames: Range = field(default_factory=lambda: [0.0, 0.15])  # share of frames before the needle shows
+    misaligned_fraction: float = 0.4  # sweeps whose probe is rotated / shifted off the needle plane
+    misalign_deg: Range = field(default_factory=lambda: [0.0, 15.0])
+    offset_mm: Range = field(default_factory=lambda: [0.0, 3.0])
+    drift_fraction: float = 0.3  # of misaligned sweeps: misalignment grows during the sweep
+
+
+@dataclass
+class TransverseSweepConfig:
+    """Transverse mode: the probe turned ~90 degrees, stepping across the fully inserted needle."""
+
+    angle_deg: Range = field(default_factory=lambda: [75.0, 105.0])
+    range_mm: Range = field(default_factory=lambda: [20.0, 40.0])
+
+
+@dataclass
+class SimConfig:
+    """All simulator parameters."""
+
+    probe: ProbeConfig = field(default_factory=ProbeConfig)
+    elevation: ElevationConfig = field(default_factory=ElevationConfig)
+    speckle: SpeckleConfig = field(default_factory=SpeckleConfig)
+    psf: PSFConfig = field(default_factory=PSFConfig)
+    attenuation: AttenuationConfig = field(default_factory=AttenuationConfig)
+    focal_zone: FocalZoneConfig = field(default_factory=FocalZoneConfig)
+    log_compression: LogCompressionConfig = field(default_factory=LogCompressionConfig)
+    tissue: TissueConfig = field(default_factory=TissueConfig)
+    fascia: FasciaConfig = field(default_factory=FasciaConfig)
+    hypoechoic: HypoechoicConfig = field(default_factory=HypoechoicConfig)
+    distractors: DistractorConfig = field(default_factory=DistractorConfig)
+    needle: NeedleConfig = field(default_factory=NeedleConfig)
+    insertion: InsertionSweepConfig = field(default_factory=InsertionSweepConfig)
+    transverse: TransverseSweepConfig = field(default_factory=TransverseSweepConfig)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> "SimConfig":
+        """Build from a (possibly partial) nested mapping; unknown keys are an error naming the key."""
+        return _from_dict(cls, d or {}, "sim")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _from_dict(cls, d: dict[str, Any], where: str):
+    known = {f.name: f for f in fields(cls)}
+    kwargs = {}
+    for key, value in d.items():
+        if key not in known:
+            raise KeyError(f"unknown simulator parameter '{where}.{key}' (known: {sorted(known)})")
+        default = getattr(cls(), key)
+        if is_dataclass(default):
+            kwargs[key] = _from_dict(type(default), dict(value), f"{where}.{key}")
+        else:
+            kwargs[key] = list(value) if isinstance(value, (list, tuple)) else value
+    return cls(**kwargs)
+
+
+def draw_int(rng: np.random.Generator, spec: Sequence[int] | int) -> int:
+    """Draw an integer from ``[lo, hi]`` inclusive, or return a scalar."""
+    if isinstance(spec, int):
+        return spec
+    lo, hi = spec
+    return int(rng.integers(lo, hi + 1))

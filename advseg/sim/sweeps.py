@@ -1,0 +1,165 @@
+"""Sweeps: sequences of probe poses over one scene, and the dataset writer.
+
+Insertion mode and transverse mode are two ways of choosing poses for the same renderer:
+- insertion: a static probe (in plane, or rotated by ``misalign_deg`` about its centre line and
+  shifted by ``offset_mm`` along its short axis), the needle advancing frame by frame;
+- transverse: the probe turned about 90 degrees, stepping along its short axis across the needle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from ..transforms import compose, rot_z, translation
+from .config import SimConfig, draw
+from .render import Frame, Renderer
+from .scene import Scene, sample_scene
+
+MODES = ("insertion", "transverse")
+
+
+def misaligned_pose(misalign_deg: float, offset_mm: float, T_ref: np.ndarray | None = None) -> np.ndarray:
+    """Probe pose after a shift along its short axis then a rotation about its centre line."""
+    T_ref = np.eye(4) if T_ref is None else T_ref
+    return compose(T_ref, translation(y=offset_mm), rot_z(misalign_deg))
+
+
+@dataclass
+class SweepPlan:
+    """What one sweep renders: scene, per-frame poses and needle lengths."""
+
+    sweep: str
+    mode: str
+    scene: Scene
+    poses: list[np.ndarray]
+    lengths: list[float]
+    misalign_deg: list[float]
+    offset_mm: list[float]
+    static_probe: bool
+
+
+def plan_insertion(rng: np.random.Generator, cfg: SimConfig, sweep: str, n_frames: int) -> SweepPlan:
+    ic = cfg.insertion
+    scene = sample_scene(rng, cfg, with_needle=rng.uniform() >= ic.no_needle_fraction)
+    theta0 = off0 = 0.0
+    drift = False
+    if rng.uniform() < ic.misaligned_fraction:
+        theta0 = rng.choice([-1.0, 1.0]) * draw(rng, ic.misalign_deg)
+        off0 = rng.choice([-1.0, 1.0]) * draw(rng, ic.offset_mm)
+        drift = bool(rng.uniform() < ic.drift_fraction)  # starts in plane, drifts to the misaligned pose
+    t = np.linspace(0.0, 1.0, n_frames)
+    ramp = t if drift else np.ones_like(t)
+    thetas, offsets = list(theta0 * ramp), list(off0 * ramp)
+    lengths = np.zeros(n_frames)
+    if scene.needle is not None:
+        nd = scene.needle
+        # Arc length at which the needle reaches the edge of the field of view.
+        reach = max(abs(nd.entry[0]) - cfg.probe.width_mm / 2, 0.0) / abs(nd.direction[0])
+        n_pre = int(round(draw(rng, ic.pre_entry_frames) * n_frames))
+        lengths[:n_pre] = np.linspace(0.0, 0.95 * reach, n_pre)
+        first = min(reach + 2.0, nd.max_length)
+        lengths[n_pre:] = np.linspace(first, nd.max_length, n_frames - n_pre)
+    poses = [misaligned_pose(a, o) for a, o in zip(thetas, offsets)]
+    return SweepPlan(sweep, "insertion", scene, poses, list(lengths), thetas, offsets, static_probe=not drift)
+
+
+def plan_transverse(rng: np.random.Generator, cfg: SimConfig, sweep: str, n_frames: int) -> SweepPlan:
+    tc = cfg.transverse
+    scene = sample_scene(rng, cfg, with_needle=True)
+    nd = scene.needle
+    nd.length = nd.max_length
+    angle = draw(rng, tc.angle_deg)
+    span = draw(rng, tc.range_mm)
+    # Centre the sweep on the inserted part of the needle (its lateral midpoint under the probe).
+    lo, hi = sorted([nd.entry[0], nd.tip[0]])
+    centre = float(np.clip((lo + hi) / 2, -cfg.probe.width_mm / 2, cfg.probe.width_mm / 2))
+    positions = centre + np.linspace(-span / 2, span / 2, n_frames)
+    poses = [compose(translation(x=float(x)), rot_z(angle)) for x in positions]
+    return SweepPlan(
+        sweep, "transverse", scene, poses, [nd.length] * n_frames, [angle] * n_frames, list(positions - centre), False
+    )
+
+
+def render_sweep(plan: SweepPlan, renderer: Renderer, rng: np.random.Generator) -> Iterator[Frame]:
+    """Render every frame of a planned sweep; speckle stays correlated while the probe is static."""
+    base = renderer.new_scatterers(rng) if plan.static_probe else None
+    rho = renderer.cfg.speckle.decorrelation
+    for i, (pose, length) in enumerate(zip(plan.poses, plan.lengths)):
+        if plan.scene.needle is not None:
+            plan.scene.needle.length = float(length)
+        scat = None
+        if base is not None:
+            scat = np.sqrt(1 - rho) * base + np.sqrt(rho) * renderer.new_scatterers(rng)
+        frame = renderer.render(plan.scene, pose, rng, scat)
+        frame.record.update(
+            sweep=plan.sweep,
+            frame=i,
+            mode=plan.mode,
+            misalign_deg=float(plan.misalign_deg[i]),
+            offset_mm=float(plan.offset_mm[i]),
+            beam_width_focus_mm=plan.scene.imaging["beam_width_focus_mm"],
+            dynamic_range_db=plan.scene.imaging["dynamic_range_db"],
+        )
+        yield frame
+
+
+def sweep_modes(mode: str, n_sweeps: int) -> list[str]:
+    """Mode of each sweep: all one mode, or alternating for ``both``."""
+    if mode in MODES:
+        return [mode] * n_sweeps
+    if mode == "both":
+        return [MODES[i % 2] for i in range(n_sweeps)]
+    raise ValueError(f"mode must be one of insertion, transverse, both; got '{mode}'")
+
+
+def simulate_dataset(
+    out: str | Path,
+    cfg: SimConfig,
+    n_sweeps: int,
+    frames_per_sweep: int,
+    image_size: tuple[int, int] = (657, 671),
+    seed: int = 0,
+    mode: str = "insertion",
+    name: str = "advseg-sim",
+    overwrite: bool = False,
+) -> Path:
+    """Write a dataset in the AdvSeg folder format; the same seed gives identical bytes.
+
+    Each sweep draws from its own child of ``SeedSequence(seed)``, so sweep *k* does not depend on
+    how many sweeps are generated. Files are written to a temporary folder and moved into place,
+    so an interrupted run never leaves a half-written dataset.
+    """
+    from ..data.format import write_dataset
+
+    rows, cols = (int(v) for v in image_size)
+    if rows < 16 or cols < 16:
+        raise ValueError(f"image_size must be at least 16 x 16, got {list(image_size)}")
+    if n_sweeps < 1 or frames_per_sweep < 1:
+        raise ValueError(f"n_sweeps and frames_per_sweep must be >= 1, got {n_sweeps}, {frames_per_sweep}")
+    renderer = Renderer(cfg, rows, cols)
+    modes = sweep_modes(mode, n_sweeps)
+    children = np.random.SeedSequence(seed).spawn(n_sweeps)
+
+    def frames():
+        for k, (m, child) in enumerate(zip(modes, children)):
+            rng = np.random.default_rng(child)
+            sweep = f"s{k:04d}"
+            planner = plan_insertion if m == "insertion" else plan_transverse
+            plan = planner(rng, cfg, sweep, frames_per_sweep)
+            for fr in render_sweep(plan, renderer, rng):
+                yield f"{sweep}_f{fr.record['frame']:04d}", fr
+
+    info = {
+        "name": name,
+        "description": f"AdvSeg simulated B-mode needle sweeps ({mode}), seed {seed}",
+        "pixel_spacing_mm": list(renderer.grid.spacing),
+        "image_size": [rows, cols],
+        "simulator": {"seed": seed, "mode": mode, "n_sweeps": n_sweeps, "frames_per_sweep": frames_per_sweep,
+                      "config": cfg.to_dict()},
+    }
+    return write_dataset(Path(out), frames(), info, overwrite=overwrite)
+

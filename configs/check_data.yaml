@@ -1,0 +1,16 @@
+# python scripts/check_data.py root=DIR
+defaults:
+  - paths: default
+  - _self_
+  - override hydra/job_logging: stdout
+
+task_name: check_data
+root: ???
+report: null   # optional path of a JSON report
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false

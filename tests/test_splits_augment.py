@@ -1,0 +1,149 @@
+"""Sweep-grouped splits, augmentation of image and mask together, letterbox round trips, datamodule."""
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from pathlib import Path
+
+from advseg.data.augment import build_augmentation, reseed_worker
+from advseg.data.datamodule import NeedleDataModule
+from advseg.data.format import DatasetError
+from advseg.data.letterbox import Letterbox
+from advseg.data.splits import load_splits, make_splits, save_splits, sweep_of
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _sweeps(n_sweeps=10, frames=5):
+    return {f"s{s}_f{f}": f"s{s}" for s in range(n_sweeps) for f in range(frames)}
+
+
+def test_splits_are_grouped_by_sweep_and_seeded():
+    sw = _sweeps()
+    sp = make_splits(sw, val_fraction=0.2, test_fraction=0.2, seed=3)
+    groups = {k: {sw[i] for i in v} for k, v in sp.items()}
+    assert not groups["train"] & groups["val"] and not groups["train"] & groups["test"]
+    assert not groups["val"] & groups["test"]
+    assert len(groups["val"]) == 2 and len(groups["test"]) == 2 and len(groups["train"]) == 6
+    assert sum(len(v) for v in sp.values()) == 50
+    assert make_splits(sw, 0.2, 0.2, seed=3) == sp
+    assert make_splits(sw, 0.2, 0.2, seed=4) != sp
+
+
+def test_kfold_covers_every_sweep_once():
+    sw = _sweeps(9)
+    seen = []
+    for fold in range(3):
+        sp = make_splits(sw, seed=0, n_folds=3, fold=fold)
+        seen += sorted({sw[i] for i in sp["val"]})
+    assert sorted(seen) == sorted(set(sw.values()))
+    with pytest.raises(ValueError, match="fold must be"):
+        make_splits(sw, n_folds=3, fold=3)
+
+
+def test_splits_round_trip(tmp_path):
+    sp = make_splits(_sweeps(), seed=1)
+    save_splits(sp, tmp_path / "splits.json", {"seed": 1})
+    assert load_splits(tmp_path / "splits.json") == sp
+    (tmp_path / "bad.json").write_text('{"train": []}')
+    with pytest.raises(ValueError, match="bad.json: missing split"):
+        load_splits(tmp_path / "bad.json")
+
+
+def test_flip_moves_image_and_mask_together():
+    aug = build_augmentation([{"name": "HorizontalFlip", "p": 1.0}], seed=0)
+    img = np.zeros((8, 10), np.float32)
+    img[2, 1] = 1.0
+    mask = (img > 0).astype(np.uint8)
+    out = aug(image=img, mask=mask)
+    assert out["image"][2, 8] == 1.0 and out["mask"][2, 8] == 1 and out["mask"].sum() == 1
+
+
+def test_paper_pipeline_keeps_mask_aligned_and_binary():
+    spec = yaml.safe_load((ROOT / "configs" / "augment" / "paper.yaml").read_text())
+    spec = [dict(s, p=1.0) for s in spec]
+    aug = build_augmentation(spec, seed=0)
+    rng = np.random.default_rng(0)
+    img = rng.uniform(0, 0.3, (64, 64)).astype(np.float32)
+    mask = np.zeros((64, 64), np.uint8)
+    mask[30:33, 5:20] = 1
+    img[mask > 0] = 1.0
+    out = aug(image=img, mask=mask)
+    m = out["mask"]
+    assert set(np.unique(m)) <= {0, 1}
+    assert m[30:33, 44:59].all() and m.sum() == mask.sum()  # flipped with the image
+    assert out["image"][m > 0].mean() > out["image"][m == 0].mean() + 0.3
+    assert not np.allclose(out["image"][m == 0], np.fliplr(img)[m == 0])  # noise/blur applied
+
+
+def test_unknown_transform_is_named():
+    with pytest.raises(ValueError, match=r"augment\[0\]: unknown albumentations transform 'Flipp'"):
+        build_augmentation([{"name": "Flipp"}])
+
+
+def test_workers_get_different_augmentation_streams():
+    spec = [{"name": "GaussNoise", "std_range": [0.1, 0.1], "p": 1.0}]
+
+    class DS(torch.utils.data.Dataset):
+        def __init__(self):
+            self.augment = build_augmentation(spec, seed=0)
+
+        def __len__(self):
+            return 4
+
+        def __getitem__(self, i):
+            return torch.from_numpy(self.augment(image=np.zeros((4, 4), np.float32))["image"])
+
+    dl = torch.utils.data.DataLoader(DS(), batch_size=1, num_workers=2, worker_init_fn=reseed_worker)
+    batches = [b[0] for b in dl]
+    # Items 0 and 1 are the first item of worker 0 and worker 1: without re-seeding they are equal.
+    assert not torch.allclose(batches[0], batches[1])
+
+
+@pytest.mark.parametrize("native,size,multiple", [((657, 671), (256, 256), 32), ((128, 128), None, 32),
+                                                    ((100, 70), (64, 64), 16)])
+def test_letterbox_round_trip(native, size, multiple):
+    lb = Letterbox(size, multiple)
+    p = lb.params(native)
+    assert p.padded_shape[0] % multiple == 0 and p.padded_shape[1] % multiple == 0
+    sy, sx = p.scale
+    assert sy == pytest.approx(sx, rel=0.02)  # aspect ratio kept
+    rows, cols = np.array([0.0, 10.5, native[0] - 1.0]), np.array([3.0, 20.0, native[1] - 1.0])
+    r2, c2 = p.to_native_points(*p.to_network_points(rows, cols))
+    np.testing.assert_allclose(r2, rows, atol=1e-9)
+    np.testing.assert_allclose(c2, cols, atol=1e-9)
+    mask = np.zeros(native, bool)
+    mask[native[0] // 3 : native[0] // 2, native[1] // 4 : native[1] // 2] = True
+    net = lb.pad((lb.resize(mask.astype(np.float32), p) >= 0.5).astype(np.float32), p)
+    back = lb.to_native(net > 0.5, p)
+    assert back.shape == native
+    assert (back == mask).mean() > 0.98
+
+
+def test_datamodule_batches_and_splits(sim_dataset, tmp_path):
+    spec = yaml.safe_load((ROOT / "configs" / "augment" / "paper.yaml").read_text())
+    dm = NeedleDataModule(sim_dataset, image_size=(96, 96), multiple=32, batch_size=4, augment=spec,
+                          splits_out=tmp_path / "splits.json", seed=0)
+    dm.setup("fit")
+    b = next(iter(dm.train_dataloader()))
+    assert b["image"].shape == (4, 1, 96, 96) and b["mask"].shape == (4, 1, 96, 96)
+    assert set(torch.unique(b["mask"]).tolist()) <= {0.0, 1.0}
+    sw = sweep_of(sim_dataset)
+    sp = load_splits(tmp_path / "splits.json")
+    assert not {sw[i] for i in sp["train"]} & {sw[i] for i in sp["val"]}
+    dm2 = NeedleDataModule(sim_dataset, image_size=(96, 96), splits_file=tmp_path / "splits.json")
+    dm2.setup("fit")
+    assert dm2.splits == dm.splits
+    assert dm.pixel_spacing_mm == pytest.approx((50 / 128, 51.3 / 128))
+
+
+def test_datamodule_refuses_a_broken_dataset(sim_dataset, tmp_path):
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(sim_dataset, bad)
+    first = sorted((bad / "masks").iterdir())[0]
+    first.unlink()
+    with pytest.raises(DatasetError, match="image without a mask"):
+        NeedleDataModule(bad).setup("fit")
