@@ -1,0 +1,166 @@
+"""PyTorch dataset and the LightningDataModule used by training, evaluation and sweeps."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Sequence
+
+import lightning.pytorch as pl
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from .augment import build_augmentation, reseed_worker
+from .check import check_dataset
+from .format import IMAGE_DIR, MASK_DIR, DatasetInfo, list_stems, read_png, to_unit_float
+from .letterbox import Letterbox
+from .splits import load_splits, make_splits, save_splits, sweep_of
+
+NORMALISATIONS = ("minmax", "unit", "zscore")
+
+
+def normalise(img: np.ndarray, mode: str) -> np.ndarray:
+    """Intensity normalisation: ``unit`` (by bit depth), ``minmax`` (per image, the paper's) or ``zscore``."""
+    x = to_unit_float(img)
+    if mode == "unit":
+        return x
+    if mode == "minmax":
+        lo, hi = float(x.min()), float(x.max())
+        return (x - lo) / (hi - lo) if hi > lo else np.zeros_like(x)
+    if mode == "zscore":
+        return (x - x.mean()) / (x.std() + 1e-6)
+    raise ValueError(f"normalise must be one of {NORMALISATIONS}, got '{mode}'")
+
+
+class NeedleDataset(Dataset):
+    """Frames of one split: ``{"image": 1xHxW float, "mask": 1xHxW float, "id": str}``.
+
+    Order: read -> normalise -> aspect-preserving resize -> augment (train only) -> pad.
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        ids: Sequence[str],
+        letterbox: Letterbox,
+        augment=None,
+        normalisation: str = "minmax",
+    ):
+        self.root, self.ids = Path(root), list(ids)
+        self.letterbox, self.augment, self.normalisation = letterbox, augment, normalisation
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def load(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Native-resolution normalised image and boolean mask."""
+        fid = self.ids[i]
+        img = normalise(read_png(self.root / IMAGE_DIR / f"{fid}.png"), self.normalisation)
+        mask = read_png(self.root / MASK_DIR / f"{fid}.png") > 0
+        return img, mask
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        img, mask = self.load(i)
+        p = self.letterbox.params(img.shape)
+        img = self.letterbox.resize(img, p)
+        mask = self.letterbox.resize(mask.astype(np.float32), p) >= 0.5
+        if self.augment is not None:
+            out = self.augment(image=img, mask=mask.astype(np.uint8))
+            img, mask = out["image"], out["mask"] > 0
+        img = self.letterbox.pad(np.ascontiguousarray(img, dtype=np.float32), p)
+        mask = self.letterbox.pad(mask.astype(np.float32), p)
+        return {"image": torch.from_numpy(img)[None], "mask": torch.from_numpy(mask)[None], "id": self.ids[i]}
+
+
+class NeedleDataModule(pl.LightningDataModule):
+    """Validated dataset folder, sweep-grouped splits, augmentation and loaders.
+
+    ``splits_file`` re-uses saved splits; otherwise they are made from the seed and written to
+    ``splits_out``. A separate ``test_root`` folder, when given, is the test split.
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        image_size: Sequence[int] | None = (256, 256),
+        multiple: int = 32,
+        batch_size: int = 8,
+        num_workers: int = 0,
+        val_fraction: float = 0.2,
+        test_fraction: float = 0.0,
+        n_folds: int | None = None,
+        fold: int | None = None,
+        seed: int = 0,
+        augment: Sequence[dict] | None = None,
+        normalisation: str = "minmax",
+        splits_file: str | Path | None = None,
+        splits_out: str | Path | None = None,
+        test_root: str | Path | None = None,
+        check: bool = True,
+    ):
+        super().__init__()
+        self.root = Path(root)
+        self.test_root = Path(test_root) if test_root else None
+        self.letterbox = Letterbox(tuple(image_size) if image_size else None, multiple)
+        self.batch_size, self.num_workers = int(batch_size), int(num_workers)
+        self.split_args = dict(val_fraction=val_fraction, test_fraction=test_fraction, seed=seed, n_folds=n_folds, fold=fold)
+        self.augment_spec, self.seed, self.normalisation = augment, seed, normalisation
+        self.splits_file, self.splits_out, self.check = splits_file, splits_out, check
+        self.splits: dict[str, list[str]] | None = None
+        self.info: DatasetInfo | None = None
+        self.datasets: dict[str, NeedleDataset] = {}
+
+    def prepare_data(self) -> None:
+        pass
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.splits is not None:
+            return
+        for root in filter(None, (self.root, self.test_root)):
+            rep = check_dataset(root)
+            if self.check:
+                rep.raise_if_failed()
+            if root == self.root:
+                self.info = rep.info
+        if self.splits_file:
+            self.splits = load_splits(self.splits_file)
+        else:
+            self.splits = make_splits(sweep_of(self.root), **self.split_args)
+        if self.splits_out:
+            save_splits(self.splits, self.splits_out, {"root": str(self.root), **self.split_args})
+        aug = build_augmentation(self.augment_spec, seed=self.seed)
+        mk = lambda root, ids, a=None: NeedleDataset(root, ids, self.letterbox, a, self.normalisation)  # noqa: E731
+        self.datasets = {
+            "train": mk(self.root, self.splits["train"], aug),
+            "val": mk(self.root, self.splits["val"]),
+        }
+        if self.test_root is not None:
+            self.datasets["test"] = mk(self.test_root, sorted(list_stems(self.test_root / IMAGE_DIR)))
+        else:
+            self.datasets["test"] = mk(self.root, self.splits["test"])
+
+    @property
+    def pixel_spacing_mm(self) -> tuple[float, float]:
+        return self.info.pixel_spacing_mm if self.info else (1.0, 1.0)
+
+    def _loader(self, split: str, shuffle: bool) -> DataLoader:
+        ds = self.datasets[split]
+        return DataLoader(
+            ds,
+            batch_size=self.batch_size,
+            shuffle=shuffle,
+            num_workers=self.num_workers,
+            worker_init_fn=reseed_worker,
+            persistent_workers=self.num_workers > 0,
+            generator=torch.Generator().manual_seed(self.seed),
+            drop_last=False,
+        )
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader("test", shuffle=False)

@@ -1,0 +1,141 @@
+"""The AdvSeg dataset folder format, shared by simulated and real data.
+
+```
+DIR/images/<id>.png     8- or 16-bit grayscale B-mode frames
+DIR/masks/<id>.png      same names; 0 = background, any single positive value = needle
+DIR/dataset.json        {"pixel_spacing_mm": [row, col], "name": ..., "description": ...}
+DIR/manifest.csv        optional: id, sweep, frame (+ ground-truth columns for simulated data)
+```
+Images and masks are paired by file stem, never by listing order.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable
+
+import cv2
+import numpy as np
+
+IMAGE_DIR, MASK_DIR, INFO_FILE, MANIFEST_FILE = "images", "masks", "dataset.json", "manifest.csv"
+EXTENSIONS = (".png",)
+DATASET_ITEMS = (IMAGE_DIR, MASK_DIR, INFO_FILE, MANIFEST_FILE)
+
+
+class DatasetError(ValueError):
+    """A dataset folder that fails validation; ``problems`` lists every issue with its file."""
+
+    def __init__(self, root: Path, problems: list[str]):
+        self.root, self.problems = Path(root), list(problems)
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(f"dataset '{root}' has {len(self.problems)} problem(s):\n{lines}")
+
+
+@dataclass
+class DatasetInfo:
+    """Contents of ``dataset.json``."""
+
+    pixel_spacing_mm: tuple[float, float]
+    name: str = ""
+    description: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+def parse_info(path: Path) -> DatasetInfo:
+    """Read and validate ``dataset.json``; errors name the file and the field."""
+    try:
+        raw = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise DatasetError(path.parent, [f"{path}: missing (needs at least pixel_spacing_mm)"]) from None
+    except json.JSONDecodeError as e:
+        raise DatasetError(path.parent, [f"{path}: malformed JSON ({e})"]) from None
+    if not isinstance(raw, dict):
+        raise DatasetError(path.parent, [f"{path}: top level must be an object"])
+    sp = raw.get("pixel_spacing_mm")
+    ok = isinstance(sp, list) and len(sp) == 2 and all(isinstance(v, (int, float)) and v > 0 for v in sp)
+    if not ok:
+        raise DatasetError(path.parent, [f"{path}: field 'pixel_spacing_mm' must be [row_mm, col_mm] > 0, got {sp!r}"])
+    extra = {k: v for k, v in raw.items() if k not in ("pixel_spacing_mm", "name", "description")}
+    return DatasetInfo((float(sp[0]), float(sp[1])), str(raw.get("name", "")), str(raw.get("description", "")), extra)
+
+
+def list_stems(folder: Path) -> dict[str, Path]:
+    """Map file stem -> path for the image files of a folder."""
+    if not folder.is_dir():
+        return {}
+    return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in EXTENSIONS and p.is_file()}
+
+
+def read_png(path: Path) -> np.ndarray:
+    """Decode a PNG as stored (8 or 16 bit, 1 to 4 channels); raise ``ValueError`` naming the file."""
+    data = np.fromfile(str(path), dtype=np.uint8)
+    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if img is None:
+        raise ValueError(f"{path}: unreadable or truncated image")
+    return img
+
+
+def to_unit_float(img: np.ndarray) -> np.ndarray:
+    """Grayscale 8/16-bit image -> float32 in [0, 1] by its bit depth."""
+    scale = 65535.0 if img.dtype == np.uint16 else 255.0
+    return img.astype(np.float32) / scale
+
+
+def read_manifest(root: Path) -> list[dict[str, str]] | None:
+    path = Path(root) / MANIFEST_FILE
+    if not path.exists():
+        return None
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _encode_png(img: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def write_dataset(out: Path, frames: Iterable[tuple[str, object]], info: dict, overwrite: bool = False) -> Path:
+    """Write frames (``(id, Frame)`` pairs) and metadata into ``out``, atomically.
+
+    Everything goes to a hidden staging folder inside ``out`` first and is moved into place only
+    when complete; an existing dataset in ``out`` is refused unless ``overwrite`` is set.
+    """
+    out = Path(out)
+    existing = [n for n in DATASET_ITEMS if (out / n).exists()]
+    if existing and not overwrite:
+        raise FileExistsError(f"{out} already holds a dataset ({', '.join(existing)}); pass overwrite=true to replace it")
+    out.mkdir(parents=True, exist_ok=True)
+    stage = out / f".staging-{uuid.uuid4().hex[:8]}"
+    (stage / IMAGE_DIR).mkdir(parents=True)
+    (stage / MASK_DIR).mkdir()
+    try:
+        rows: list[dict] = []
+        for fid, fr in frames:
+            (stage / IMAGE_DIR / f"{fid}.png").write_bytes(_encode_png(fr.image))
+            (stage / MASK_DIR / f"{fid}.png").write_bytes(_encode_png(fr.mask.astype(np.uint8) * 255))
+            rows.append({"id": fid, **fr.record})
+        keys = ["id", "sweep", "frame"] + sorted({k for r in rows for k in r} - {"id", "sweep", "frame"})
+        with (stage / MANIFEST_FILE).open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=keys, restval="")
+            w.writeheader()
+            w.writerows(rows)
+        info = dict(info, n_frames=len(rows))
+        (stage / INFO_FILE).write_text(json.dumps(info, indent=2, sort_keys=True, default=float))
+        trash = out / f".replaced-{uuid.uuid4().hex[:8]}"
+        for name in existing:
+            trash.mkdir(exist_ok=True)
+            os.replace(out / name, trash / name)
+        for name in DATASET_ITEMS:
+            os.replace(stage / name, out / name)
+        shutil.rmtree(trash, ignore_errors=True)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return out

@@ -1,0 +1,21 @@
+# Built-in simulated data (the default everywhere). The folder is simulated when missing.
+root: ${paths.data_dir}/sim-${data.simulate.mode}-${data.simulate.n_sweeps}x${data.simulate.frames_per_sweep}-seed${data.simulate.seed}
+test_root: null
+image_size: [256, 256]   # network input (rows, cols), aspect ratio kept, then padded to `multiple`
+multiple: 32
+batch_size: 8
+num_workers: 0
+val_fraction: 0.2        # of sweeps, not frames (the paper's 8:2)
+test_fraction: 0.0
+n_folds: null            # k-fold over sweeps: set n_folds and fold=
+fold: null
+seed: ${seed}
+normalisation: minmax    # per-image min-max (the paper's); unit or zscore
+splits_file: null        # re-run from a saved splits.json
+splits_out: ${paths.output_dir}/splits.json
+simulate:
+  n_sweeps: 16
+  frames_per_sweep: 20
+  image_size: [657, 671]
+  seed: 0
+  mode: insertion
