@@ -48,7 +48,7 @@ def sim_rate(size: tuple[int, int], n_frames: int, planner) -> float:
 
 def loader_rates(root: Path, size: tuple[int, int], repeats: int = 3) -> dict[str, float]:
     ids = sorted(list_stems(root / IMAGE_DIR))
-    spec = yaml.safe_load((ROOT / "configs" / "augment" / "paper.yaml").read_text())
+    spec = yaml.safe_load((ROOT / "configs" / "augment" / "paper.yaml").read_text())["transforms"]
 
     def plain():
         for i in ids:

@@ -6,7 +6,7 @@ import torch
 import yaml
 from pathlib import Path
 
-from advseg.data.augment import build_augmentation, reseed_worker
+from advseg.data.augment import build_augmentation
 from advseg.data.datamodule import NeedleDataModule
 from advseg.data.format import DatasetError
 from advseg.data.letterbox import Letterbox
@@ -61,7 +61,7 @@ def test_flip_moves_image_and_mask_together():
 
 
 def test_paper_pipeline_keeps_mask_aligned_and_binary():
-    spec = yaml.safe_load((ROOT / "configs" / "augment" / "paper.yaml").read_text())
+    spec = yaml.safe_load((ROOT / "configs" / "augment" / "paper.yaml").read_text())["transforms"]
     spec = [dict(s, p=1.0) for s in spec]
     aug = build_augmentation(spec, seed=0)
     rng = np.random.default_rng(0)
@@ -82,23 +82,25 @@ def test_unknown_transform_is_named():
         build_augmentation([{"name": "Flipp"}])
 
 
-def test_workers_get_different_augmentation_streams():
+def test_augmentation_is_a_function_of_seed_epoch_and_item(sim_dataset):
+    from advseg.data.datamodule import EpochSampler, NeedleDataset
+
     spec = [{"name": "GaussNoise", "std_range": [0.1, 0.1], "p": 1.0}]
+    ids = sorted(p.stem for p in (sim_dataset / "images").iterdir())[:6]
+    ds = NeedleDataset(sim_dataset, ids, Letterbox((64, 64)), build_augmentation(spec), seed=3)
 
-    class DS(torch.utils.data.Dataset):
-        def __init__(self):
-            self.augment = build_augmentation(spec, seed=0)
+    def run(num_workers, epoch):
+        sampler = EpochSampler(len(ds), seed=3)
+        sampler.set_epoch(epoch)
+        dl = torch.utils.data.DataLoader(ds, batch_size=2, sampler=sampler, num_workers=num_workers)
+        return {i: img for b in dl for i, img in zip(b["id"], b["image"])}
 
-        def __len__(self):
-            return 4
-
-        def __getitem__(self, i):
-            return torch.from_numpy(self.augment(image=np.zeros((4, 4), np.float32))["image"])
-
-    dl = torch.utils.data.DataLoader(DS(), batch_size=1, num_workers=2, worker_init_fn=reseed_worker)
-    batches = [b[0] for b in dl]
-    # Items 0 and 1 are the first item of worker 0 and worker 1: without re-seeding they are equal.
-    assert not torch.allclose(batches[0], batches[1])
+    a, b, c = run(0, epoch=1), run(2, epoch=1), run(0, epoch=2)
+    assert all(torch.equal(a[i], b[i]) for i in ids)  # workers change nothing
+    assert not any(torch.equal(a[i], c[i]) for i in ids)  # a new epoch draws new augmentations
+    s1, s2 = EpochSampler(6, 3), EpochSampler(6, 3)
+    s2.set_epoch(1)
+    assert sorted(k % 6 for k in s1) == list(range(6)) and [k % 6 for k in s1] != [k % 6 for k in s2]
 
 
 @pytest.mark.parametrize("native,size,multiple", [((657, 671), (256, 256), 32), ((128, 128), None, 32),
@@ -122,7 +124,7 @@ def test_letterbox_round_trip(native, size, multiple):
 
 
 def test_datamodule_batches_and_splits(sim_dataset, tmp_path):
-    spec = yaml.safe_load((ROOT / "configs" / "augment" / "paper.yaml").read_text())
+    spec = yaml.safe_load((ROOT / "configs" / "augment" / "paper.yaml").read_text())["transforms"]
     dm = NeedleDataModule(sim_dataset, image_size=(96, 96), multiple=32, batch_size=4, augment=spec,
                           splits_out=tmp_path / "splits.json", seed=0)
     dm.setup("fit")

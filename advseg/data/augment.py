@@ -1,8 +1,9 @@
 """Training augmentations from config (albumentations 2.0.8), applied to image and mask together.
 
 A config is a list of ``{name: <albumentations class>, p: ..., <params>}``; the paper's table (flip 30 %,
-contrast +-10 % 30 %, noise 20 %, blur 20 %) is ``configs/augment/paper.yaml``. ``Compose(seed=...)`` owns its RNG, so each DataLoader worker
-re-seeds it from torch's per-worker seed (different per worker and per epoch).
+contrast +-10 % 30 %, noise 20 %, blur 20 %) is ``configs/augment/paper.yaml``. ``Compose(seed=...)`` owns its RNG; the dataset re-seeds it for
+every (seed, epoch, item), so DataLoader workers never repeat each other and a resumed run
+replays exactly the augmentations of an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ from typing import Any, Sequence
 os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 
 import albumentations as A  # noqa: E402
-import torch  # noqa: E402
 
 def build_augmentation(spec: Sequence[dict[str, Any]] | None, seed: int | None = 0) -> A.Compose | None:
     """Build a Compose from a list of transform specs; unknown names or parameters name the entry."""
@@ -32,11 +32,3 @@ def build_augmentation(spec: Sequence[dict[str, Any]] | None, seed: int | None =
         except (TypeError, ValueError) as e:
             raise ValueError(f"augment[{i}] ({name}): bad parameters {params}: {e}") from None
     return A.Compose(transforms, seed=seed, strict=True)
-
-
-def reseed_worker(worker_id: int) -> None:
-    """``worker_init_fn``: give each worker's augmentation its own seed."""
-    info = torch.utils.data.get_worker_info()
-    aug = getattr(info.dataset, "augment", None) if info is not None else None
-    if aug is not None:
-        aug.set_random_seed(torch.initial_seed() % 2**31)

@@ -8,9 +8,9 @@ from typing import Any, Sequence
 import lightning.pytorch as pl
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, Sampler
 
-from .augment import build_augmentation, reseed_worker
+from .augment import build_augmentation
 from .check import check_dataset
 from .format import IMAGE_DIR, MASK_DIR, DatasetInfo, list_stems, read_png, to_unit_float
 from .letterbox import Letterbox
@@ -32,10 +32,54 @@ def normalise(img: np.ndarray, mode: str) -> np.ndarray:
     raise ValueError(f"normalise must be one of {NORMALISATIONS}, got '{mode}'")
 
 
+def item_seed(seed: int, epoch: int, index: int) -> int:
+    """Augmentation seed of one item in one epoch."""
+    return int(np.random.SeedSequence([seed, epoch, index]).generate_state(1)[0])
+
+
+class EpochSampler(Sampler[int]):
+    """Shuffles with a permutation seeded by (seed, epoch) and yields ``epoch * n + index``.
+
+    Encoding the epoch in the key lets the dataset seed augmentation per (epoch, item) even inside
+    persistent worker processes. Under torch.distributed each rank takes every world-size-th item
+    of the same permutation (padded to equal length).
+    """
+
+    def __init__(self, n: int, seed: int = 0, shuffle: bool = True):
+        self.n, self.seed, self.shuffle, self.epoch = int(n), int(seed), shuffle, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def _shard(self) -> tuple[int, int]:
+        dist = torch.distributed
+        if dist.is_available() and dist.is_initialized():
+            return dist.get_rank(), dist.get_world_size()
+        return 0, 1
+
+    def _order(self) -> np.ndarray:
+        if not self.shuffle:
+            return np.arange(self.n)
+        return np.random.default_rng([self.seed, self.epoch]).permutation(self.n)
+
+    def __iter__(self):
+        rank, world = self._shard()
+        order = self._order()
+        if world > 1:
+            total = -(-self.n // world) * world
+            order = np.resize(order, total)[rank::world]
+        return iter((self.epoch * self.n + order).tolist())
+
+    def __len__(self) -> int:
+        rank, world = self._shard()
+        return -(-self.n // world) if world > 1 else self.n
+
+
 class NeedleDataset(Dataset):
     """Frames of one split: ``{"image": 1xHxW float, "mask": 1xHxW float, "id": str}``.
 
-    Order: read -> normalise -> aspect-preserving resize -> augment (train only) -> pad.
+    Order: read -> normalise -> aspect-preserving resize -> augment (train only) -> pad. A key
+    ``epoch * len + index`` (see :class:`EpochSampler`) seeds the augmentation of that item.
     """
 
     def __init__(
@@ -45,9 +89,10 @@ class NeedleDataset(Dataset):
         letterbox: Letterbox,
         augment=None,
         normalisation: str = "minmax",
+        seed: int = 0,
     ):
         self.root, self.ids = Path(root), list(ids)
-        self.letterbox, self.augment, self.normalisation = letterbox, augment, normalisation
+        self.letterbox, self.augment, self.normalisation, self.seed = letterbox, augment, normalisation, int(seed)
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -59,12 +104,14 @@ class NeedleDataset(Dataset):
         mask = read_png(self.root / MASK_DIR / f"{fid}.png") > 0
         return img, mask
 
-    def __getitem__(self, i: int) -> dict[str, Any]:
+    def __getitem__(self, key: int) -> dict[str, Any]:
+        epoch, i = divmod(int(key), len(self.ids))
         img, mask = self.load(i)
         p = self.letterbox.params(img.shape)
         img = self.letterbox.resize(img, p)
         mask = self.letterbox.resize(mask.astype(np.float32), p) >= 0.5
         if self.augment is not None:
+            self.augment.set_random_seed(item_seed(self.seed, epoch, i))
             out = self.augment(image=img, mask=mask.astype(np.uint8))
             img, mask = out["image"], out["mask"] > 0
         img = self.letterbox.pad(np.ascontiguousarray(img, dtype=np.float32), p)
@@ -129,7 +176,7 @@ class NeedleDataModule(pl.LightningDataModule):
         if self.splits_out:
             save_splits(self.splits, self.splits_out, {"root": str(self.root), **self.split_args})
         aug = build_augmentation(self.augment_spec, seed=self.seed)
-        mk = lambda root, ids, a=None: NeedleDataset(root, ids, self.letterbox, a, self.normalisation)  # noqa: E731
+        mk = lambda root, ids, a=None: NeedleDataset(root, ids, self.letterbox, a, self.normalisation, self.seed)  # noqa: E731
         self.datasets = {
             "train": mk(self.root, self.splits["train"], aug),
             "val": mk(self.root, self.splits["val"]),
@@ -148,11 +195,9 @@ class NeedleDataModule(pl.LightningDataModule):
         return DataLoader(
             ds,
             batch_size=self.batch_size,
-            shuffle=shuffle,
+            sampler=EpochSampler(len(ds), self.seed, shuffle),
             num_workers=self.num_workers,
-            worker_init_fn=reseed_worker,
             persistent_workers=self.num_workers > 0,
-            generator=torch.Generator().manual_seed(self.seed),
             drop_last=False,
         )
 
