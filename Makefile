@@ -17,8 +17,9 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# Simulate the quickstart data (when missing) and train AdvSeg-Net on it, both phases (~8 min on 2 cores).
 demo: $(STAMP)
-	$(PY) scripts/simulate.py out=outputs/demo/data n_sweeps=6 frames_per_sweep=12 image_size=[657,671] overwrite=true
+	$(PY) scripts/train.py experiment=quickstart paths.output_dir=outputs/quickstart
 
 test: $(STAMP)
 	$(PY) -m pytest -q
@@ -28,6 +29,7 @@ test-slow: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) scripts/bench_data.py
+	$(PY) scripts/bench_train.py
 
 clean:
 	rm -rf outputs .pytest_cache

@@ -1,0 +1,22 @@
+"""Adversarial terms of AdvSeg-Net on discriminator logits.
+
+Eq. (4), the discriminator: ``BCE(D(G(X)), 0) + BCE(D(Y), 1)``.
+Eq. (5), the generator's adversarial term: ``BCE(D(G(X)), 1)``, weighted by ``lambda_adv`` (0.1).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+
+def discriminator_loss(real_logits: torch.Tensor, fake_logits: torch.Tensor) -> torch.Tensor:
+    """Eq. (4): the discriminator should call ground truth real and predictions fake."""
+    real = F.binary_cross_entropy_with_logits(real_logits, torch.ones_like(real_logits))
+    fake = F.binary_cross_entropy_with_logits(fake_logits, torch.zeros_like(fake_logits))
+    return real + fake
+
+
+def generator_adversarial_loss(fake_logits: torch.Tensor) -> torch.Tensor:
+    """The generator term of Eq. (5): fool the discriminator into calling predictions real."""
+    return F.binary_cross_entropy_with_logits(fake_logits, torch.ones_like(fake_logits))

@@ -1,0 +1,1 @@
+"""Two-phase (supervised, then adversarial) trainer built on Lightning."""

@@ -1,0 +1,31 @@
+# @package _global_
+# CPU-sized AdvSeg-Net: 128 x 128 simulated frames, U-Net/resnet18, Dice + CL, then + Adv.
+# Random VGG19 features (no weights are downloaded; recorded in meta.json).
+defaults:
+  - override /generator: unet
+  - override /loss: dice_cl_adv
+
+run_name: quickstart
+data:
+  image_size: [128, 128]
+  batch_size: 8
+  simulate:
+    n_sweeps: 24
+    frames_per_sweep: 16
+    image_size: [128, 128]
+    seed: 0
+    mode: insertion
+generator:
+  encoder: resnet18
+loss:
+  terms:
+    contextual:
+      vgg_weights: null
+      layers: [relu2_2]
+phases:
+  supervised_epochs: 8
+  adversarial_epochs: 3
+optim:
+  supervised: {lr: 1.0e-3}
+  generator: {lr: 2.0e-4, step_size: 2}
+  discriminator: {lr: 1.0e-4, step_size: 2}

@@ -1,0 +1,5 @@
+arch: deeplabv3plus
+encoder: resnet34
+encoder_weights: null     # null | imagenet (from the local cache) | /path/to/encoder.pth
+encoder_depth: 5
+decoder_channels: null    # null = the architecture's default

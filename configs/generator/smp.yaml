@@ -1,0 +1,6 @@
+# Any segmentation-models-pytorch architecture by name: generator=smp generator.arch=fpn generator.encoder=efficientnet-b0
+arch: fpn
+encoder: resnet34
+encoder_weights: null
+encoder_depth: 5
+decoder_channels: null

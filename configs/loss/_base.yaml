@@ -1,0 +1,12 @@
+# Every term of the loss zoo with its parameters; presets set the weights (0 = off, not built).
+terms:
+  bce: {weight: 0.0}
+  focal: {weight: 0.0, alpha: 0.75, gamma: 2.0}
+  dice: {weight: 0.0, smooth: 0.0}
+  contextual:
+    weight: 0.0
+    variant: cosine        # cosine (paper Eq. 2) | cx (Mechrez; the published code)
+    layers: [relu5_4]
+    vgg_weights: imagenet  # imagenet (torch hub cache) | /path/to/vgg19.pth | null (random features)
+    band_width: 0.8        # cx only
+  adversarial: {weight: 0.0}   # lambda_adv of Eq. (5), used in phase 2

@@ -1,0 +1,6 @@
+defaults:
+  - _base
+  - _self_
+
+terms:
+  dice: {weight: 1.0}

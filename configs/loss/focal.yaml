@@ -1,0 +1,6 @@
+defaults:
+  - _base
+  - _self_
+
+terms:
+  focal: {weight: 1.0}

@@ -1,0 +1,45 @@
+# python scripts/train.py [experiment=quickstart] [generator=unet] [loss=dice_cl] key=value ...
+defaults:
+  - _self_
+  - paths: default
+  - sim: default
+  - data: sim
+  - augment: paper
+  - generator: unetplusplus
+  - discriminator: dcgan
+  - loss: dice_cl_adv
+  - trainer: default
+  - experiment: null
+  - debug: null
+  - override hydra/job_logging: stdout
+
+task_name: train
+run_name: ${generator.arch}
+seed: 42
+ckpt_path: null     # resume a killed run from its checkpoints/last.ckpt
+init_ckpt: null     # weights from another run (e.g. phase 2 from a phase-1 checkpoint)
+logger: tensorboard # tensorboard | null
+monitor: val/iou
+monitor_mode: max
+
+phases:
+  supervised_epochs: 40    # phase 1: generator on L_Seg
+  adversarial_epochs: 40   # phase 2: alternating G (L_Gen) and D (L_Adv) updates; 0 = baseline
+  g_steps: 1               # generator updates per batch in phase 2
+  d_steps: 1               # discriminator updates per batch in phase 2
+
+optim:                     # Adam; StepLR per epoch of its phase when step_size > 0
+  supervised: {lr: 1.0e-4, betas: [0.5, 0.999], weight_decay: 0.0, step_size: 0, gamma: 0.5}
+  generator: {lr: 5.0e-5, betas: [0.5, 0.999], weight_decay: 0.0, step_size: 8, gamma: 0.5}
+  discriminator: {lr: 1.0e-5, betas: [0.5, 0.999], weight_decay: 0.0, step_size: 8, gamma: 0.5}
+  grad_clip: 0.0           # gradient-norm clipping inside the manual steps (0 = off)
+
+val:
+  threshold: 0.5
+  n_overlays: 4            # validation frames logged as image | truth | prediction
+
+hydra:
+  run:
+    dir: ${paths.output_dir}
+  job:
+    chdir: false

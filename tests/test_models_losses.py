@@ -1,0 +1,202 @@
+"""Generators, discriminator and the loss zoo: shapes, hand-computed values and gradient flow."""
+
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from advseg.losses import (ContextualLoss, SegmentationLoss, cosine_contextual, cx_loss, discriminator_loss,
+                           generator_adversarial_loss)
+from advseg.losses.contextual import VGGFeatures, vgg19_layer_names
+from advseg.models import AttentionUnet, Discriminator, build_generator, check_input_size, input_multiple
+from advseg.models.generators import AttentionGate
+
+ARCHS = ["unet", "attention_unet", "unetplusplus", "deeplabv3plus", "fpn"]
+
+
+@pytest.mark.parametrize("arch", ARCHS)
+def test_every_generator_trains_one_step(arch):
+    torch.manual_seed(0)
+    g = build_generator(arch, "resnet18")
+    x = torch.rand(2, 1, 64, 64)
+    y = (torch.rand(2, 1, 64, 64) > 0.95).float()
+    out = g(x)
+    assert out.shape == (2, 1, 64, 64)
+    loss = SegmentationLoss({"dice": {"weight": 1.0}, "bce": {"weight": 1.0}})(out, y)[0]
+    opt = torch.optim.Adam(g.parameters(), 1e-3)
+    before = [p.detach().clone() for p in g.parameters()]
+    loss.backward()
+    assert all(p.grad is not None for p in g.parameters() if p.requires_grad)
+    opt.step()
+    assert sum((a - b).abs().sum() for a, b in zip(before, g.parameters())) > 0
+
+
+def test_attention_unet_gates_every_skip():
+    g = build_generator("attention_unet", "resnet18")
+    assert isinstance(g, AttentionUnet)
+    gates = [m for m in g.modules() if isinstance(m, AttentionGate)]
+    assert len(gates) == 4  # five decoder blocks, the last has no skip
+    g.eval()
+    g(torch.rand(1, 1, 64, 64))
+    for gate in gates:
+        a = gate.last_alpha
+        assert a.shape[1] == 1 and float(a.min()) >= 0 and float(a.max()) <= 1
+
+
+def test_input_multiples_are_checked_with_a_clear_message():
+    upp, dlv = build_generator("unetplusplus", "resnet18"), build_generator("deeplabv3plus", "resnet18")
+    assert input_multiple(upp) == 32 and input_multiple(dlv) == 16
+    with pytest.raises(ValueError, match="multiples of 32, got 80 x 80"):
+        check_input_size(upp, (80, 80))
+    with pytest.raises(ValueError, match="multiples of 16"):
+        check_input_size(dlv, (72, 72))
+    check_input_size(dlv, (80, 80))
+
+
+def test_unknown_arch_and_missing_weight_file_are_named(tmp_path):
+    with pytest.raises(ValueError, match="arch='nosuch'"):
+        build_generator("nosuch", "resnet18")
+    with pytest.raises(FileNotFoundError, match="missing.pth"):
+        build_generator("unet", "resnet18", encoder_weights=str(tmp_path / "missing.pth"))
+
+
+def test_encoder_weights_from_a_local_rgb_file(tmp_path):
+    src = build_generator("unet", "resnet18", in_channels=3)
+    torch.save(src.encoder.state_dict(), tmp_path / "enc.pth")
+    g = build_generator("unet", "resnet18", encoder_weights=str(tmp_path / "enc.pth"))
+    w_rgb, w = src.encoder.conv1.weight, g.encoder.conv1.weight
+    assert w.shape[1] == 1
+    torch.testing.assert_close(w, w_rgb.sum(1, keepdim=True))  # summed over RGB, as smp does
+    torch.testing.assert_close(g.encoder.layer4[0].conv1.weight, src.encoder.layer4[0].conv1.weight)
+
+
+@pytest.mark.parametrize("conditional", [False, True])
+def test_discriminator_any_size_and_conditioning(conditional):
+    d = Discriminator(conditional=conditional)
+    for shape in ((64, 64), (96, 128)):
+        m, img = torch.rand(3, 1, *shape), torch.rand(3, 1, *shape)
+        assert d(m, img).shape == (3,)
+    # Batch norm on every block but the first, LeakyReLU(0.2), strided convs, no pooling layers.
+    convs = [m for m in d.features if isinstance(m, torch.nn.Conv2d)]
+    assert [c.out_channels for c in convs] == [16, 32, 64, 128] and all(c.stride == (2, 2) for c in convs)
+    assert sum(isinstance(m, torch.nn.BatchNorm2d) for m in d.features) == 3
+    assert convs[0].in_channels == (2 if conditional else 1)
+    if conditional:
+        with pytest.raises(ValueError, match="needs the B-mode image"):
+            d(torch.rand(1, 1, 64, 64))
+
+
+def test_discriminator_flatten_head_is_sized_from_input():
+    d = Discriminator(head="flatten", input_size=(64, 96))
+    assert d.fc.in_features == 128 * 4 * 6
+    assert d(torch.rand(2, 1, 64, 96)).shape == (2,)
+    with pytest.raises(ValueError, match="head=global"):
+        d(torch.rand(2, 1, 64, 64))
+
+
+def _saturated(mask: torch.Tensor) -> torch.Tensor:
+    return torch.where(mask > 0, torch.tensor(30.0), torch.tensor(-30.0))
+
+
+def test_dice_matches_hand_computation():
+    y = torch.zeros(1, 1, 4, 4)
+    y[0, 0, 1, :] = 1  # 4 pixels
+    p = torch.zeros(1, 1, 4, 4)
+    p[0, 0, 1, :2] = 1
+    p[0, 0, 2, :2] = 1  # 4 pixels, 2 overlap
+    loss = SegmentationLoss({"dice": {"weight": 1.0}})(_saturated(p), y)[0]
+    assert float(loss) == pytest.approx(1 - 2 * 2 / (4 + 4), abs=1e-6)
+
+
+def test_bce_and_focal_match_hand_computation():
+    logits = torch.tensor([[[[2.0, -1.0], [0.5, -3.0]]]])
+    y = torch.tensor([[[[1.0, 0.0], [0.0, 1.0]]]])
+    p = torch.sigmoid(logits)
+    bce = -(y * p.log() + (1 - y) * (1 - p).log()).mean()
+    a, g = 0.75, 2.0
+    focal = (-(a * y * (1 - p) ** g * p.log()) - ((1 - a) * (1 - y) * p**g * (1 - p).log())).mean()
+    L = SegmentationLoss({"bce": {"weight": 1.0}, "focal": {"weight": 2.0}})
+    total, parts = L(logits, y)
+    assert float(parts["bce"]) == pytest.approx(float(bce), rel=1e-5)
+    assert float(parts["focal"]) == pytest.approx(float(focal), rel=1e-4)
+    assert float(total) == pytest.approx(float(bce + 2 * focal), rel=1e-4)
+
+
+def test_cosine_contextual_by_hand():
+    a = torch.tensor([[[[1.0, 0.0]], [[0.0, 1.0]]]])  # N=1, C=2, 1x2
+    b = torch.tensor([[[[1.0, 1.0]], [[0.0, 1.0]]]])
+    va, vb = a.flatten(), b.flatten()
+    expected = 1 - float(va @ vb / (va.norm() * vb.norm()))
+    assert float(cosine_contextual(a, b)) == pytest.approx(expected, rel=1e-6)
+    assert float(cosine_contextual(a, a)) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_cx_loss_is_zero_for_identical_and_permuted_features():
+    torch.manual_seed(0)
+    x = torch.randn(2, 8, 4, 4)
+    perm = torch.randperm(16)
+    xp = x.flatten(2)[:, :, perm].view_as(x)
+    assert float(cx_loss(x, x)) == pytest.approx(0.0, abs=1e-3)
+    assert float(cx_loss(xp, x)) == pytest.approx(0.0, abs=1e-3)  # CX ignores where features are
+    assert float(cx_loss(torch.randn(2, 8, 4, 4), x)) > 0.5
+
+
+def test_contextual_loss_on_vgg_features_and_gradient():
+    torch.manual_seed(0)
+    for variant in ("cosine", "cx"):
+        L = ContextualLoss(variant=variant, layers=["relu2_2", "relu3_4"], vgg_weights=None)
+        assert L.weights_source == "random"
+        y = (torch.rand(2, 1, 32, 32) > 0.9).float()
+        logits = torch.randn(2, 1, 32, 32, requires_grad=True)
+        loss = L(logits, y)
+        loss.backward()
+        assert loss > 0 and logits.grad.abs().sum() > 0
+        assert float(L(_saturated(y), y)) == pytest.approx(0.0, abs=2e-3)
+        assert all(not p.requires_grad for p in L.features.parameters())
+
+
+def test_vgg_weights_missing_says_where_to_put_them(tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"vgg_weights=null"):
+        VGGFeatures(["relu5_4"], str(tmp_path / "vgg.pth"))
+    with pytest.raises(ValueError, match="unknown VGG19 layer"):
+        VGGFeatures(["relu9_9"], None)
+    assert vgg19_layer_names()[35] == "relu5_4" and len(vgg19_layer_names()) == 37
+
+
+def test_vgg_weights_from_a_local_file(tmp_path):
+    from torchvision.models import vgg19
+
+    torch.manual_seed(1)
+    net = vgg19(weights=None)
+    torch.save(net.state_dict(), tmp_path / "vgg19.pth")
+    f = VGGFeatures(["relu1_2"], str(tmp_path / "vgg19.pth"))
+    torch.testing.assert_close(f.net[0].weight, net.features[0].weight)
+    assert f.weights_source.endswith("vgg19.pth")
+
+
+def test_adversarial_terms():
+    big = torch.full((4,), 30.0)
+    assert float(discriminator_loss(big, -big)) == pytest.approx(0.0, abs=1e-6)
+    assert float(discriminator_loss(torch.zeros(4), torch.zeros(4))) == pytest.approx(2 * math.log(2), rel=1e-6)
+    assert float(generator_adversarial_loss(torch.zeros(4))) == pytest.approx(math.log(2), rel=1e-6)
+    assert float(generator_adversarial_loss(-big)) == pytest.approx(30.0, rel=1e-3)
+
+
+def test_adversarial_gradient_reaches_the_generator():
+    torch.manual_seed(0)
+    g, d = build_generator("unet", "resnet18"), Discriminator()
+    x = torch.rand(2, 1, 64, 64)
+    loss = generator_adversarial_loss(d(torch.sigmoid(g(x))))
+    loss.backward()
+    assert g.encoder.conv1.weight.grad.abs().sum() > 0
+
+
+def test_loss_config_errors():
+    with pytest.raises(ValueError, match="unknown term"):
+        SegmentationLoss({"dyce": {"weight": 1.0}})
+    with pytest.raises(ValueError, match="weight 0"):
+        SegmentationLoss({"dice": {"weight": 0.0}})
+    with pytest.raises(ValueError, match=r"loss.terms.focal: bad parameters"):
+        SegmentationLoss({"focal": {"weight": 1.0, "alfa": 0.5}})
+    assert "contextual" not in SegmentationLoss({"dice": {"weight": 1}, "contextual": {"weight": 0}}).terms

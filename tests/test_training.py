@@ -1,0 +1,143 @@
+"""The two-phase trainer end to end on tiny simulated data (compose API, CPU)."""
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from advseg.training.module import AdvSegModule, NonFiniteLossError
+from advseg.training.run import train
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def make_cfg(out: Path, data_root: Path, *overrides: str):
+    base = [
+        f"paths.output_dir={out}",
+        f"data.root={data_root}",
+        "data.simulate=null",
+        "data.image_size=[64,64]",
+        "data.batch_size=4",
+        "generator=unet",
+        "generator.encoder=resnet18",
+        "loss=dice_cl_adv",
+        "loss.terms.contextual.vgg_weights=null",
+        "loss.terms.contextual.layers=[relu1_2]",
+        "trainer.enable_progress_bar=false",
+        "trainer.accelerator=cpu",
+        "seed=3",
+    ]
+    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
+        return compose("train", overrides=base + list(overrides))
+
+
+def _metrics(out: Path) -> dict:
+    return json.loads((out / "metrics.json").read_text())
+
+
+def test_both_phases_run_and_write_a_complete_run_folder(sim_dataset, tmp_path):
+    out = tmp_path / "run"
+    best = train(make_cfg(out, sim_dataset, "debug=fast", "logger=tensorboard"))
+    m = _metrics(out)
+    assert m["best"]["value"] == pytest.approx(best)
+    # Phase 1: one optimizer step per batch; phase 2: one G and one D step per batch.
+    assert m["epochs_run"] == 2 and m["global_step"] == 1 + 2
+    for name in ("last", "best", "phase1_supervised", "phase2_adversarial"):
+        assert (out / "checkpoints" / f"{name}.ckpt").exists()
+    for name in ("config.yaml", "overrides.yaml", "splits.json", "meta.json"):
+        assert (out / name).exists()
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["seed"] == 3 and meta["git_commit"] and "torch" in meta["packages"]
+    assert meta["loss"]["contextual_vgg_weights"] == "random" and meta["loss"]["adversarial_weight"] == 0.1
+    assert set(m["final"]) >= {"iou", "dice", "recall", "precision", "fp_frames"}
+    assert any((out / "tensorboard").iterdir())
+    ckpt = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    assert not any(k.startswith("seg_loss.") for k in ckpt["state_dict"])  # VGG19 is not saved
+
+
+def test_resume_mid_phase_two_matches_uninterrupted_run(sim_dataset, tmp_path):
+    common = ("phases.supervised_epochs=1", "phases.adversarial_epochs=2", "trainer.limit_train_batches=2",
+              "trainer.limit_val_batches=2", "logger=null")
+    full = tmp_path / "full"
+    train(make_cfg(full, sim_dataset, *common))
+    cut = tmp_path / "cut"
+    train(make_cfg(cut, sim_dataset, *common, "trainer.max_epochs=2"))  # killed after phase 2's first epoch
+    assert _metrics(cut)["epochs_run"] == 2
+    resumed = tmp_path / "resumed"
+    train(make_cfg(resumed, sim_dataset, *common, f"ckpt_path={cut / 'checkpoints' / 'last.ckpt'}"))
+    a, b = _metrics(full), _metrics(resumed)
+    assert b["epochs_run"] == 3 and b["global_step"] == a["global_step"] == 2 + 4 + 4
+    for k in ("iou", "dice", "recall", "precision", "loss"):
+        assert b["final"][k] == pytest.approx(a["final"][k], rel=1e-6, abs=1e-9), k
+    ga = torch.load(full / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)["state_dict"]
+    gb = torch.load(resumed / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)["state_dict"]
+    for k in ga:
+        torch.testing.assert_close(ga[k], gb[k], rtol=1e-5, atol=1e-6)
+
+
+def test_phase_two_from_a_phase_one_checkpoint(sim_dataset, tmp_path):
+    p1 = tmp_path / "p1"
+    train(make_cfg(p1, sim_dataset, "debug=fast", "phases.adversarial_epochs=0"))
+    assert (p1 / "checkpoints" / "phase1_supervised.ckpt").exists()
+    assert not (p1 / "checkpoints" / "phase2_adversarial.ckpt").exists()
+    p2 = tmp_path / "p2"
+    cfg = make_cfg(p2, sim_dataset, "debug=fast", "phases.supervised_epochs=0",
+                   f"init_ckpt={p1 / 'checkpoints' / 'phase1_supervised.ckpt'}")
+    train(cfg)
+    m = _metrics(p2)
+    assert m["global_step"] == 2  # one adversarial batch: a G and a D step
+
+
+def test_non_finite_loss_names_the_term_and_keeps_the_last_checkpoint(sim_dataset, tmp_path, monkeypatch):
+    out = tmp_path / "nan"
+    original = AdvSegModule.training_step
+
+    def poisoned(self, batch, batch_idx):
+        if self.current_epoch == 1:
+            batch = dict(batch, image=batch["image"] * float("nan"))
+        return original(self, batch, batch_idx)
+
+    monkeypatch.setattr(AdvSegModule, "training_step", poisoned)
+    with pytest.raises(NonFiniteLossError, match=r"loss term '\w+' is nan in the adversarial phase at epoch 1"):
+        train(make_cfg(out, sim_dataset, "debug=fast"))
+    ckpt = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    assert ckpt["epoch"] == 0
+    assert all(torch.isfinite(v).all() for v in ckpt["state_dict"].values() if v.is_floating_point())
+
+
+def test_trainer_level_gradient_clipping_is_refused(sim_dataset, tmp_path):
+    with pytest.raises(ValueError, match="optim.grad_clip"):
+        train(make_cfg(tmp_path / "clip", sim_dataset, "debug=fast", "+trainer.gradient_clip_val=1.0"))
+
+
+def test_unpadded_input_is_refused_for_unetplusplus(sim_dataset, tmp_path):
+    with pytest.raises(ValueError, match="multiples of 32"):
+        train(make_cfg(tmp_path / "upp", sim_dataset, "debug=fast", "generator=unetplusplus",
+                       "generator.encoder=resnet18", "data.image_size=[80,80]", "data.multiple=16"))
+
+
+@pytest.mark.parametrize("preset", ["quickstart", "paper", "unet_ce", "unet_fl", "unet_dice", "unet_fl_cl",
+                                    "unet_dice_cl", "attention_unet_dice_cl", "unetplusplus_dice_cl",
+                                    "deeplabv3plus_dice_cl", "advsegnet1", "advsegnet2"])
+def test_experiment_presets_compose(preset, tmp_path):
+    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
+        cfg = compose("train", overrides=[f"experiment={preset}", f"paths.output_dir={tmp_path}"])
+    assert cfg.run_name
+    weights = {k: v.weight for k, v in cfg.loss.terms.items()}
+    assert any(w > 0 for k, w in weights.items() if k != "adversarial")
+    if preset in ("paper", "advsegnet2"):
+        assert cfg.generator.arch == "unetplusplus" and cfg.generator.encoder == "resnet34"
+        assert weights == {"bce": 0, "focal": 0, "dice": 1.0, "contextual": 0.001, "adversarial": 0.1}
+        assert cfg.phases.supervised_epochs == 40 and cfg.phases.adversarial_epochs == 40
+    if preset.startswith("unet_") or preset.endswith("_dice_cl"):
+        assert cfg.phases.adversarial_epochs == 0  # the baselines of Table I are phase 1 only
+
+
+def test_ddp_code_path_with_two_cpu_processes(sim_dataset, tmp_path):
+    out = tmp_path / "ddp"
+    train(make_cfg(out, sim_dataset, "debug=fast", "trainer=ddp_cpu", "trainer.enable_progress_bar=false"))
+    m = _metrics(out)
+    assert m["epochs_run"] == 2 and m["global_step"] == 3
+    assert (out / "checkpoints" / "phase2_adversarial.ckpt").exists()
