@@ -17,3 +17,29 @@ def sim_dataset(tmp_path_factory):
     out = tmp_path_factory.mktemp("sim") / "ds"
     simulate_dataset(out, SimConfig(), n_sweeps=6, frames_per_sweep=6, image_size=(128, 128), seed=1)
     return out
+
+
+def compose_cfg(config_name: str, overrides: list[str]):
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
+        return compose(config_name, overrides=overrides)
+
+
+def tiny_train_overrides(out, data_root) -> list[str]:
+    return [
+        f"paths.output_dir={out}", f"data.root={data_root}", "data.simulate=null", "data.image_size=[64,64]",
+        "data.batch_size=4", "generator=unet", "generator.encoder=resnet18", "loss=dice_cl_adv",
+        "loss.terms.contextual.vgg_weights=null", "loss.terms.contextual.layers=[relu1_2]",
+        "trainer.enable_progress_bar=false", "trainer.accelerator=cpu", "seed=3",
+    ]
+
+
+@pytest.fixture(scope="session")
+def tiny_run(sim_dataset, tmp_path_factory):
+    """A run folder trained with debug=fast (one batch per phase)."""
+    from advseg.training.run import train
+
+    out = tmp_path_factory.mktemp("tiny_run")
+    train(compose_cfg("train", tiny_train_overrides(out, sim_dataset) + ["debug=fast"]))
+    return out

@@ -7,6 +7,8 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
+from conftest import compose_cfg, tiny_train_overrides
+
 from advseg.training.module import AdvSegModule, NonFiniteLossError
 from advseg.training.run import train
 
@@ -14,23 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def make_cfg(out: Path, data_root: Path, *overrides: str):
-    base = [
-        f"paths.output_dir={out}",
-        f"data.root={data_root}",
-        "data.simulate=null",
-        "data.image_size=[64,64]",
-        "data.batch_size=4",
-        "generator=unet",
-        "generator.encoder=resnet18",
-        "loss=dice_cl_adv",
-        "loss.terms.contextual.vgg_weights=null",
-        "loss.terms.contextual.layers=[relu1_2]",
-        "trainer.enable_progress_bar=false",
-        "trainer.accelerator=cpu",
-        "seed=3",
-    ]
-    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        return compose("train", overrides=base + list(overrides))
+    return compose_cfg("train", tiny_train_overrides(out, data_root) + list(overrides))
 
 
 def _metrics(out: Path) -> dict:

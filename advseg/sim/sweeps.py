@@ -163,3 +163,28 @@ def simulate_dataset(
     }
     return write_dataset(Path(out), frames(), info, overwrite=overwrite)
 
+
+
+def plan_misalignment_event(
+    rng: np.random.Generator,
+    cfg: SimConfig,
+    n_frames: int,
+    onset: int,
+    misalign_deg: float,
+    offset_mm: float = 0.0,
+    ramp_frames: int = 5,
+    sweep: str = "event",
+) -> SweepPlan:
+    """An in-plane insertion whose probe turns by ``misalign_deg`` and shifts by ``offset_mm``
+    (about its centre line / along its short axis) over ``ramp_frames`` starting at ``onset``."""
+    if not 0 <= onset < n_frames:
+        raise ValueError(f"onset must be in [0, {n_frames}), got {onset}")
+    aligned = SimConfig.from_dict({**cfg.to_dict(), "insertion": {**cfg.to_dict()["insertion"], "no_needle_fraction": 0.0,
+                                                                   "misaligned_fraction": 0.0, "pre_entry_frames": 0.0}})
+    plan = plan_insertion(rng, aligned, sweep, n_frames)
+    ramp = np.clip((np.arange(n_frames) - onset + 1) / max(ramp_frames, 1), 0.0, 1.0)
+    plan.misalign_deg = list(misalign_deg * ramp)
+    plan.offset_mm = list(offset_mm * ramp)
+    plan.poses = [misaligned_pose(a, o) for a, o in zip(plan.misalign_deg, plan.offset_mm)]
+    plan.static_probe = False
+    return plan

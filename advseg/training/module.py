@@ -52,7 +52,10 @@ class AdvSegModule(pl.LightningModule):
         optim: dict[str, Any],
         phases: dict[str, Any],
         val: dict[str, Any] | None = None,
+        preprocess: dict[str, Any] | None = None,
     ):
+        """``preprocess`` (image_size, multiple, normalisation) is stored so that a checkpoint alone
+        is enough for inference (:meth:`advseg.inference.Segmenter.from_checkpoint`)."""
         super().__init__()
         self.save_hyperparameters()
         self.automatic_optimization = False

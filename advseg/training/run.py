@@ -57,7 +57,8 @@ def build_module(cfg: DictConfig, input_shape: tuple[int, int]) -> AdvSegModule:
     if disc.get("head") == "flatten" and not disc.get("input_size"):
         disc["input_size"] = list(input_shape)
     module = AdvSegModule(generator=to_dict(cfg.generator), discriminator=disc, loss=to_dict(cfg.loss),
-                          optim=to_dict(cfg.optim), phases=to_dict(cfg.phases), val=to_dict(cfg.get("val")))
+                          optim=to_dict(cfg.optim), phases=to_dict(cfg.phases), val=to_dict(cfg.get("val")),
+                          preprocess={k: to_dict(cfg.data).get(k) for k in ("image_size", "multiple", "normalisation")})
     check_input_size(module.generator, input_shape)
     return module
 

@@ -1,0 +1,126 @@
+"""``scripts/eval.py``: the paper's metrics for a checkpoint (or for masks from another tool) on a folder."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from omegaconf import DictConfig
+
+from ..data.check import check_dataset
+from ..data.format import IMAGE_DIR, MASK_DIR, list_stems, read_manifest, read_png
+from ..data.splits import load_splits
+from ..needle import Needle, NeedleConfig, find_needle
+from ..needle.metrics import evaluate_frame, format_table, summarise
+from .common import to_dict
+
+
+def select_ids(root: Path, split: str, splits_file: Path | None) -> list[str]:
+    ids = sorted(list_stems(root / IMAGE_DIR))
+    if split == "all":
+        return ids
+    if splits_file is None or not Path(splits_file).exists():
+        raise FileNotFoundError(f"data.split={split} needs a splits file (data.splits_file=...), none at {splits_file}")
+    chosen = set(load_splits(splits_file)[split])
+    return [i for i in ids if i in chosen]
+
+
+def draw_overlay(image: np.ndarray, gt: np.ndarray, pred: np.ndarray, gt_n: Needle | None, pr_n: Needle | None) -> np.ndarray:
+    """Image | ground truth (green) | prediction (red) with the fitted needles and tips."""
+    img = cv2.cvtColor(cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8), cv2.COLOR_GRAY2BGR)
+    panels = [img.copy()]
+    for m, colour, n in ((gt, (0, 200, 0), gt_n), (pred, (0, 0, 255), pr_n)):
+        p = img.copy()
+        p[m] = (0.5 * p[m] + 0.5 * np.array(colour)).astype(np.uint8)
+        if n is not None:
+            tail = (int(round(n.tail[1])), int(round(n.tail[0])))
+            tip = (int(round(n.tip[1])), int(round(n.tip[0])))
+            cv2.line(p, tail, tip, (255, 255, 0), 1, cv2.LINE_AA)
+            cv2.circle(p, tip, 4, (0, 255, 255), 1, cv2.LINE_AA)
+        panels.append(p)
+    return np.hstack(panels)
+
+
+def evaluate(cfg: DictConfig) -> dict:
+    """Evaluate and write ``per_image.csv``, ``metrics.json`` and optional overlays to ``paths.output_dir``."""
+    data = to_dict(cfg.data)
+    root = Path(data["root"])
+    rep = check_dataset(root)
+    rep.raise_if_failed()
+    spacing = rep.info.pixel_spacing_mm
+    needle_cfg = NeedleConfig(**to_dict(cfg.needle))
+    out = Path(cfg.paths.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+
+    ckpt, pred_dir = cfg.get("ckpt_path"), cfg.get("predictions_dir")
+    if bool(ckpt) == bool(pred_dir):
+        raise ValueError("give exactly one of ckpt_path=RUN/checkpoints/best.ckpt or predictions_dir=DIR")
+    splits_file = data.get("splits_file")
+    if splits_file is None and ckpt:
+        candidate = Path(ckpt).resolve().parent.parent / "splits.json"
+        splits_file = candidate if candidate.exists() else None
+    ids = select_ids(root, data.get("split", "all"), Path(splits_file) if splits_file else None)
+    if not ids:
+        raise ValueError(f"no frames to evaluate in {root} (split={data.get('split', 'all')})")
+    segmenter = None
+    if ckpt:
+        from ..inference import Segmenter
+
+        segmenter = Segmenter.from_checkpoint(ckpt, device=str(cfg.get("device", "cpu")),
+                                              threshold=cfg.get("threshold"))
+    else:
+        preds = list_stems(Path(pred_dir))
+        missing = [i for i in ids if i not in preds]
+        if missing:
+            raise FileNotFoundError(f"predictions_dir={pred_dir}: no prediction for {len(missing)} frame(s), "
+                                    f"e.g. {missing[:3]}")
+    manifest = {r["id"]: r for r in (read_manifest(root) or [])}
+    n_overlays = int(cfg.get("n_overlays", 0) or 0)
+    if n_overlays:
+        (out / "overlays").mkdir(exist_ok=True)
+    t_con = float(cfg.get("continuity_threshold", 0.7))
+
+    rows = []
+    for k, fid in enumerate(ids):
+        image = read_png(root / IMAGE_DIR / f"{fid}.png")
+        gt = read_png(root / MASK_DIR / f"{fid}.png") > 0
+        timing = {"time_ms": math.nan, "pipeline_time_ms": math.nan}
+        if segmenter is not None:
+            t0 = time.perf_counter()
+            pred = segmenter.predict(image)
+            pr_n = find_needle(pred.mask, spacing, needle_cfg)
+            timing = {"time_ms": pred.net_ms, "pipeline_time_ms": 1000 * (time.perf_counter() - t0)}
+            mask = pred.mask
+        else:
+            mask = read_png(Path(pred_dir) / f"{fid}.png")
+            if mask.shape[:2] != gt.shape:
+                raise ValueError(f"{Path(pred_dir) / (fid + '.png')}: size {mask.shape[:2]} differs from the ground "
+                                 f"truth {gt.shape}; save predictions at native resolution")
+            mask = (mask > 0) if mask.ndim == 2 else (mask[..., 0] > 0)
+            pr_n = find_needle(mask, spacing, needle_cfg)
+        res = evaluate_frame(mask, gt, spacing, needle_cfg, t_con, pred_needle=pr_n)
+        row = {"id": fid, "sweep": manifest.get(fid, {}).get("sweep", fid), "frame": manifest.get(fid, {}).get("frame", 0),
+               **res.metrics, **timing}
+        if pr_n is not None:
+            row.update(pred_tip_row=pr_n.tip[0], pred_tip_col=pr_n.tip[1], pred_angle_deg=pr_n.angle_deg)
+        rows.append(row)
+        if k < n_overlays:
+            cv2.imwrite(str(out / "overlays" / f"{fid}.png"), draw_overlay(image, gt, mask, res.gt_needle, pr_n))
+
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with (out / "per_image.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys, restval="")
+        w.writeheader()
+        w.writerows(rows)
+    summary = summarise(rows)
+    summary["source"] = {"ckpt_path": str(ckpt) if ckpt else None, "predictions_dir": str(pred_dir) if pred_dir else None,
+                         "data_root": str(root), "split": data.get("split", "all"), "pixel_spacing_mm": list(spacing),
+                         "needle": to_dict(cfg.needle), "continuity_threshold": t_con}
+    (out / "metrics.json").write_text(json.dumps(summary, indent=2))
+    print(format_table(summary))
+    return summary

@@ -1,0 +1,102 @@
+"""``scripts/monitor.py``: the misalignment monitor over a sweep, with detection delay and false alarms."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig
+
+from ..data.format import IMAGE_DIR, MASK_DIR, list_stems, parse_info, read_png
+from ..needle import MisalignmentMonitor, MonitorConfig, NeedleConfig
+from ..sim import Renderer, SimConfig
+from ..sim.sweeps import plan_misalignment_event, render_sweep
+from .common import to_dict
+
+
+def _frames_from_sim(cfg: DictConfig):
+    sc = to_dict(cfg.scenario)
+    sim = SimConfig.from_dict(to_dict(cfg.sim))
+    rng = np.random.default_rng(int(sc["seed"]))
+    plan = plan_misalignment_event(rng, sim, int(sc["frames"]), int(sc["onset_frame"]), float(sc["misalign_deg"]),
+                                   float(sc["offset_mm"]), int(sc["ramp_frames"]))
+    renderer = Renderer(sim, *sc["image_size"])
+    spacing = renderer.grid.spacing
+    for fr in render_sweep(plan, renderer, rng):
+        yield spacing, fr.image, fr.mask, {"misalign_deg": fr.record["misalign_deg"], "offset_mm": fr.record["offset_mm"],
+                                           "gt_misaligned": fr.record["frame"] >= int(sc["onset_frame"]),
+                                           "gt_visible_length_mm": fr.record.get("visible_length_mm", 0.0)}
+
+
+def _frames_from_folder(cfg: DictConfig):
+    root = Path(cfg.folder)
+    spacing = parse_info(root / "dataset.json").pixel_spacing_mm
+    masks = list_stems(root / MASK_DIR)
+    for fid, path in list_stems(root / IMAGE_DIR).items():  # frames in file-name order
+        mask = read_png(masks[fid]) > 0 if fid in masks else None
+        yield spacing, read_png(path), mask, {"id": fid}
+
+
+def run_monitor(cfg: DictConfig) -> dict:
+    out = Path(cfg.paths.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    segmenter = None
+    if cfg.get("ckpt_path"):
+        from ..inference import Segmenter
+
+        segmenter = Segmenter.from_checkpoint(cfg.ckpt_path, device=str(cfg.get("device", "cpu")))
+    frames = _frames_from_sim(cfg) if cfg.source == "sim" else _frames_from_folder(cfg)
+    mon = None
+    rows = []
+    for spacing, image, mask, info in frames:
+        if mon is None:
+            mon = MisalignmentMonitor(MonitorConfig(**to_dict(cfg.monitor)), NeedleConfig(**to_dict(cfg.needle)), spacing)
+        if segmenter is not None:
+            mask = segmenter.predict(image).mask
+        elif mask is None:
+            raise ValueError(f"{cfg.folder}: frame {info.get('id')} has no mask; pass ckpt_path= to segment the frames")
+        st = mon.update(mask)
+        rows.append({"frame": st.frame, "length_mm": st.length_mm, "reference_mm": st.reference_mm,
+                     "deviation": st.deviation, "misaligned": int(st.misaligned), **info})
+    if not rows:
+        raise ValueError("no frames to monitor")
+    with (out / "monitor.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+        w.writeheader()
+        w.writerows(rows)
+    summary = {"n_frames": len(rows), "flagged_frames": int(sum(r["misaligned"] for r in rows)),
+               "monitor": to_dict(cfg.monitor), "source": cfg.source}
+    if cfg.source == "sim":
+        onset = int(cfg.scenario.onset_frame)
+        flags = [r["frame"] for r in rows if r["misaligned"]]
+        after = [f for f in flags if f >= onset]
+        summary.update(onset_frame=onset, detection_delay_frames=(after[0] - onset) if after else None,
+                       detected=bool(after), false_alarms=sum(1 for f in flags if f < onset),
+                       scenario=to_dict(cfg.scenario))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    _plot(rows, summary, out / "monitor.png")
+    print(json.dumps(summary, indent=2))
+    return summary
+
+
+def _plot(rows: list[dict], summary: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f = [r["frame"] for r in rows]
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(f, [r["length_mm"] for r in rows], label="shaft length (mm)")
+    ax.plot(f, [r["reference_mm"] for r in rows], "--", label="ring-buffer mean (mm)")
+    flagged = [r["frame"] for r in rows if r["misaligned"]]
+    ax.scatter(flagged, [0] * len(flagged), marker="|", color="red", s=200, label="misaligned flag")
+    if "onset_frame" in summary:
+        ax.axvline(summary["onset_frame"], color="grey", ls=":", label="probe starts turning")
+    ax.set_xlabel("frame")
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

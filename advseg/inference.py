@@ -1,0 +1,77 @@
+"""Frame-by-frame inference: a trained generator with its run's pre-processing, at native resolution."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from .data.datamodule import normalise
+from .data.letterbox import Letterbox
+from .models import build_generator
+
+
+@dataclass
+class Prediction:
+    prob: np.ndarray  # float32, native grid
+    mask: np.ndarray  # bool, native grid
+    pre_ms: float
+    net_ms: float
+    post_ms: float
+
+
+class Segmenter:
+    """Normalise -> letterbox -> generator -> sigmoid -> back to the native grid -> threshold."""
+
+    def __init__(self, generator: nn.Module, letterbox: Letterbox, normalisation: str = "minmax",
+                 threshold: float = 0.5, device: str = "cpu"):
+        self.generator = generator.to(device).eval()
+        self.letterbox, self.normalisation, self.threshold = letterbox, normalisation, float(threshold)
+        self.device = torch.device(device)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu", threshold: float | None = None) -> "Segmenter":
+        """Rebuild the generator and its pre-processing from an AdvSeg training checkpoint."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"ckpt_path: checkpoint '{path}' not found")
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+        hp = ckpt.get("hyper_parameters", {})
+        if "generator" not in hp:
+            raise ValueError(f"ckpt_path: '{path}' is not an AdvSeg training checkpoint (no generator hyperparameters)")
+        gen_cfg = dict(hp["generator"], encoder_weights=None)  # the checkpoint holds the weights
+        generator = build_generator(**gen_cfg)
+        state = {k[len("generator."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("generator.")}
+        generator.load_state_dict(state)
+        pre = hp.get("preprocess") or {}
+        size = pre.get("image_size")
+        lb = Letterbox(tuple(size) if size else None, int(pre.get("multiple", 32)))
+        thr = threshold if threshold is not None else (hp.get("val") or {}).get("threshold", 0.5)
+        return cls(generator, lb, pre.get("normalisation", "minmax"), thr, device)
+
+    def _sync(self) -> None:
+        if self.device.type == "cuda":
+            torch.cuda.synchronize()
+
+    @torch.inference_mode()
+    def predict(self, image: np.ndarray) -> Prediction:
+        """Segment one native grayscale frame (uint8 or uint16)."""
+        t0 = time.perf_counter()
+        x = normalise(image, self.normalisation)
+        p = self.letterbox.params(x.shape)
+        x = self.letterbox.pad(self.letterbox.resize(x, p), p)
+        xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None, None].to(self.device)
+        self._sync()
+        t1 = time.perf_counter()
+        logits = self.generator(xt)
+        self._sync()
+        t2 = time.perf_counter()
+        prob = torch.sigmoid(logits)[0, 0].float().cpu().numpy()
+        prob = self.letterbox.to_native(prob, p, nearest=False)
+        mask = prob > self.threshold
+        t3 = time.perf_counter()
+        return Prediction(prob, mask, 1000 * (t1 - t0), 1000 * (t2 - t1), 1000 * (t3 - t2))

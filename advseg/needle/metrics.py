@@ -1,0 +1,137 @@
+"""The paper's evaluation metrics (Section IV-B), per image and summarised.
+
+Image-wise: recall, precision, IoU and continuity. Application-wise: tip error (mm), angle error
+(degrees) and centre error (mm), from the needles fitted to the prediction and to the ground
+truth with the same procedure, at native resolution with the dataset's (row, col) spacing.
+
+Frames whose ground truth has no needle count in the detection rates (a needle found there is a
+false-positive frame) and are left out of every other number; frames where the ground truth has
+a needle and the prediction none have recall 0 and no geometric errors (counted as missed).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+
+from ..metrics.pixel import per_image
+from .determination import Needle, NeedleConfig, find_needle
+
+T_CON = 0.7
+SUMMARY_KEYS = ("recall", "precision", "iou", "continuity", "tip_error_mm", "angle_error_deg", "center_error_mm",
+                "time_ms", "pipeline_time_ms")
+
+
+def continuity(pred: np.ndarray, gt: np.ndarray, t_con: float = T_CON) -> float:
+    """Share of lines across the ground truth's minimum enclosing rectangle that are continuous.
+
+    The ROI is the minimum-area rectangle of the ground-truth pixels. At each 1-pixel step along
+    its long axis, the line across its short axis is continuous when at least ``t_con`` of its
+    samples are predicted; continuity = continuous lines / long-axis length (pixels).
+    """
+    rows, cols = np.nonzero(gt)
+    if rows.size == 0:
+        return math.nan
+    (cx, cy), (w, h), _ = cv2.minAreaRect(np.column_stack([cols, rows]).astype(np.float32))
+    box = cv2.boxPoints(((cx, cy), (w, h), _)).astype(np.float64)  # corners (x, y)
+    e1, e2 = box[1] - box[0], box[3] - box[0]
+    long_v, short_v = (e1, e2) if np.hypot(*e1) >= np.hypot(*e2) else (e2, e1)
+    n_long = max(int(round(np.hypot(*long_v))), 1)
+    n_short = max(int(round(np.hypot(*short_v))), 1)
+    # Sample the rectangle on a pixel grid: centres of n_long x n_short cells.
+    a = (np.arange(n_long) + 0.5) / n_long
+    b = (np.arange(n_short) + 0.5) / n_short
+    pts = box[0][None, None, :] + a[:, None, None] * long_v + b[None, :, None] * short_v
+    xs = np.clip(np.rint(pts[..., 0]).astype(int), 0, pred.shape[1] - 1)
+    ys = np.clip(np.rint(pts[..., 1]).astype(int), 0, pred.shape[0] - 1)
+    filled = pred[ys, xs].mean(axis=1)
+    return float((filled >= t_con).sum() / n_long)
+
+
+def _line_distance_mm(needle: Needle, point_rc: tuple[float, float], spacing: tuple[float, float]) -> float:
+    """Perpendicular distance (mm) from a pixel point to the needle's infinite line."""
+    sy, sx = spacing
+    px = np.array([point_rc[1] * sx, point_rc[0] * sy])
+    c = np.array([needle.centroid[1] * sx, needle.centroid[0] * sy])
+    d = np.array(needle.direction_mm)
+    v = px - c
+    return float(abs(v[0] * d[1] - v[1] * d[0]))
+
+
+def point_distance_mm(a_rc, b_rc, spacing) -> float:
+    sy, sx = spacing
+    return float(math.hypot((a_rc[0] - b_rc[0]) * sy, (a_rc[1] - b_rc[1]) * sx))
+
+
+def angle_error_deg(a: float, b: float) -> float:
+    d = abs(a - b) % 180.0
+    return float(min(d, 180.0 - d))
+
+
+@dataclass
+class FrameResult:
+    metrics: dict[str, float]
+    pred_needle: Needle | None
+    gt_needle: Needle | None
+
+
+def evaluate_frame(pred: np.ndarray, gt: np.ndarray, spacing: tuple[float, float], cfg: NeedleConfig | None = None,
+                   t_con: float = T_CON, pred_needle: Needle | None = None) -> FrameResult:
+    """All metrics of one frame (boolean native-resolution masks)."""
+    pred, gt = np.asarray(pred, bool), np.asarray(gt, bool)
+    if pred.shape != gt.shape:
+        raise ValueError(f"prediction {pred.shape} and ground truth {gt.shape} differ in size")
+    px = per_image(torch.from_numpy(pred)[None], torch.from_numpy(gt)[None])
+    gt_n = find_needle(gt, spacing, cfg)
+    pr_n = pred_needle if pred_needle is not None else find_needle(pred, spacing, cfg)
+    has_gt = bool(gt.any())
+    m = {"has_needle": float(has_gt), "needle_found": float(pr_n is not None)}
+    nan = math.nan
+    if has_gt:
+        m.update(recall=float(px["recall"][0]), precision=float(px["precision"][0]), iou=float(px["iou"][0]),
+                 continuity=continuity(pred, gt, t_con))
+    else:
+        m.update(recall=nan, precision=nan, iou=nan, continuity=nan)
+    if has_gt and gt_n is not None and pr_n is not None:
+        centre = ((gt.shape[0] - 1) / 2, (gt.shape[1] - 1) / 2)
+        m.update(tip_error_mm=point_distance_mm(pr_n.tip, gt_n.tip, spacing),
+                 angle_error_deg=angle_error_deg(pr_n.angle_deg, gt_n.angle_deg),
+                 center_error_mm=abs(_line_distance_mm(pr_n, centre, spacing) - _line_distance_mm(gt_n, centre, spacing)),
+                 pred_length_mm=pr_n.length_mm, gt_length_mm=gt_n.length_mm)
+    else:
+        m.update(tip_error_mm=nan, angle_error_deg=nan, center_error_mm=nan,
+                 pred_length_mm=pr_n.length_mm if pr_n else nan, gt_length_mm=gt_n.length_mm if gt_n else nan)
+    m["false_positive"] = float((not has_gt) and pr_n is not None)
+    m["missed"] = float(has_gt and pr_n is None)
+    return FrameResult(m, pr_n, gt_n)
+
+
+def summarise(rows: list[dict[str, float]]) -> dict[str, object]:
+    """``mean``/``std``/``median``/``n`` of each metric over the frames where it is defined, plus counts."""
+    out: dict[str, object] = {}
+    for k in SUMMARY_KEYS:
+        v = np.array([r.get(k, math.nan) for r in rows], dtype=float)
+        v = v[np.isfinite(v)]
+        out[k] = {"mean": float(v.mean()) if v.size else math.nan, "std": float(v.std()) if v.size else math.nan,
+                  "median": float(np.median(v)) if v.size else math.nan, "n": int(v.size)}
+    with_needle = [r for r in rows if r.get("has_needle")]
+    out["n_frames"] = len(rows)
+    out["n_frames_with_needle"] = len(with_needle)
+    out["false_positive_frames"] = int(sum(r.get("false_positive", 0) for r in rows))
+    out["missed_frames"] = int(sum(r.get("missed", 0) for r in rows))
+    return out
+
+
+def format_table(summary: dict[str, object]) -> str:
+    """The summary as a plain-text table."""
+    lines = [f"{'metric':<18}{'mean':>10}{'std':>10}{'median':>10}{'n':>7}"]
+    for k in SUMMARY_KEYS:
+        s = summary[k]
+        lines.append(f"{k:<18}{s['mean']:>10.4f}{s['std']:>10.4f}{s['median']:>10.4f}{s['n']:>7d}")
+    lines.append(f"frames: {summary['n_frames']}, with needle: {summary['n_frames_with_needle']}, "
+                 f"false-positive frames: {summary['false_positive_frames']}, missed: {summary['missed_frames']}")
+    return "\n".join(lines)

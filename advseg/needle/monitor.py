@@ -1,0 +1,72 @@
+"""Real-time misalignment monitor (paper Section III-A-2).
+
+The needle's shaft length is kept in a ring buffer; when the current length deviates from the
+mean of the last ``n_ring`` lengths by more than ``t_mis`` (paper: 25 frames, 40 %), the probe is
+flagged as misaligned. Two choices the paper leaves open, made explicit here:
+- ``direction='decrease'`` (default) flags only a shrinking needle: during insertion the shaft
+  grows, which is not misalignment; ``'both'`` is the literal reading;
+- ``freeze_when_flagged`` keeps flagged lengths out of the buffer, so the flag stays up until the
+  needle is restored instead of fading as the buffer fills with short lengths.
+A frame with no needle has length 0.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .determination import Needle, NeedleConfig, find_needle
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    n_ring: int = 25
+    t_mis: float = 0.4
+    min_history: int = 5  # lengths needed before any flag
+    direction: str = "decrease"  # decrease | both
+    freeze_when_flagged: bool = True
+
+    def __post_init__(self):
+        if self.direction not in ("decrease", "both"):
+            raise ValueError(f"monitor.direction must be 'decrease' or 'both', got '{self.direction}'")
+        if self.n_ring < 1 or not 0 < self.t_mis < 1:
+            raise ValueError(f"monitor needs n_ring >= 1 and 0 < t_mis < 1, got {self.n_ring}, {self.t_mis}")
+
+
+@dataclass(frozen=True)
+class MonitorState:
+    frame: int
+    needle: Needle | None
+    length_mm: float
+    reference_mm: float  # mean of the buffer before this frame (nan while it is too short)
+    deviation: float  # (length - reference) / reference
+    misaligned: bool
+
+
+class MisalignmentMonitor:
+    """Feed one mask (or an already fitted needle) per frame with :meth:`update`."""
+
+    def __init__(self, cfg: MonitorConfig | None = None, needle_cfg: NeedleConfig | None = None,
+                 spacing: tuple[float, float] = (1.0, 1.0)):
+        self.cfg, self.needle_cfg, self.spacing = cfg or MonitorConfig(), needle_cfg or NeedleConfig(), spacing
+        self.reset()
+
+    def reset(self) -> None:
+        self.buffer: deque[float] = deque(maxlen=self.cfg.n_ring)
+        self.frame = 0
+
+    def update(self, mask: np.ndarray | None = None, needle: Needle | None = None) -> MonitorState:
+        if needle is None and mask is not None:
+            needle = find_needle(mask, self.spacing, self.needle_cfg)
+        length = needle.length_mm if needle is not None else 0.0
+        c = self.cfg
+        ref = float(np.mean(self.buffer)) if len(self.buffer) >= c.min_history else float("nan")
+        dev = (length - ref) / ref if ref > 0 else float("nan")
+        flag = bool(np.isfinite(dev) and (-dev > c.t_mis if c.direction == "decrease" else abs(dev) > c.t_mis))
+        if not (flag and c.freeze_when_flagged):
+            self.buffer.append(length)
+        state = MonitorState(self.frame, needle, length, ref, dev, flag)
+        self.frame += 1
+        return state

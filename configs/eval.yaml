@@ -1,0 +1,25 @@
+# python scripts/eval.py ckpt_path=RUN/checkpoints/best.ckpt data.root=DIR paths.output_dir=OUT
+# python scripts/eval.py predictions_dir=PRED data.root=DIR     (masks from another tool, same file names)
+defaults:
+  - _self_
+  - paths: default
+  - needle: default
+  - override hydra/job_logging: stdout
+
+task_name: eval
+ckpt_path: null
+predictions_dir: null
+data:
+  root: ???
+  split: all          # all | train | val | test (test/val need a splits file)
+  splits_file: null   # default: splits.json of the checkpoint's run folder
+threshold: null       # null: the run's validation threshold
+device: cpu
+n_overlays: 8         # image | truth | prediction PNGs with the fitted needles
+continuity_threshold: 0.7
+
+hydra:
+  run:
+    dir: ${paths.output_dir}
+  job:
+    chdir: false

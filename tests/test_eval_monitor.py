@@ -1,0 +1,74 @@
+"""scripts/eval.py and scripts/monitor.py through their Python entry points."""
+
+import csv
+import json
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from advseg.cli.eval import evaluate
+from advseg.cli.monitor import run_monitor
+from conftest import compose_cfg
+
+KEYS = ("recall", "precision", "iou", "continuity", "tip_error_mm", "angle_error_deg", "center_error_mm", "time_ms",
+        "pipeline_time_ms")
+
+
+def test_ground_truth_predictions_score_perfectly(sim_dataset, tmp_path):
+    out = tmp_path / "eval"
+    cfg = compose_cfg("eval", [f"predictions_dir={sim_dataset / 'masks'}", f"data.root={sim_dataset}",
+                               f"paths.output_dir={out}", "n_overlays=2"])
+    s = evaluate(cfg)
+    m = json.loads((out / "metrics.json").read_text())
+    for k in KEYS:
+        assert set(m[k]) == {"mean", "std", "median", "n"}
+    assert m["iou"]["mean"] == 1.0 and m["tip_error_mm"]["mean"] == 0.0 and m["angle_error_deg"]["mean"] == 0.0
+    assert m["n_frames"] == 36 and m["iou"]["n"] == m["n_frames_with_needle"] and m["false_positive_frames"] == 0
+    assert m["time_ms"]["n"] == 0  # no network was run
+    rows = list(csv.DictReader((out / "per_image.csv").open()))
+    assert len(rows) == 36 and {"id", "sweep", "frame", "iou", "tip_error_mm"} <= set(rows[0])
+    assert len(list((out / "overlays").iterdir())) == 2
+    assert s["n_frames"] == 36
+
+
+def test_prediction_of_the_wrong_size_is_named(sim_dataset, tmp_path):
+    preds = tmp_path / "preds"
+    shutil.copytree(sim_dataset / "masks", preds)
+    victim = sorted(preds.iterdir())[3]
+    cv2.imwrite(str(victim), np.zeros((64, 64), np.uint8))
+    cfg = compose_cfg("eval", [f"predictions_dir={preds}", f"data.root={sim_dataset}", f"paths.output_dir={tmp_path / 'o'}"])
+    with pytest.raises(ValueError, match=victim.name):
+        evaluate(cfg)
+    with pytest.raises(ValueError, match="exactly one of"):
+        evaluate(compose_cfg("eval", [f"data.root={sim_dataset}", f"paths.output_dir={tmp_path / 'o'}"]))
+
+
+def test_checkpoint_evaluation_on_the_validation_split(tiny_run, sim_dataset, tmp_path):
+    out = tmp_path / "eval_ckpt"
+    cfg = compose_cfg("eval", [f"ckpt_path={tiny_run / 'checkpoints' / 'best.ckpt'}", f"data.root={sim_dataset}",
+                               "data.split=val", f"paths.output_dir={out}", "n_overlays=1"])
+    evaluate(cfg)
+    m = json.loads((out / "metrics.json").read_text())
+    val = json.loads((tiny_run / "splits.json").read_text())["val"]
+    assert m["n_frames"] == len(val)  # the run's own splits.json was found next to the checkpoint
+    assert m["time_ms"]["n"] == len(val) and m["pipeline_time_ms"]["mean"] >= m["time_ms"]["mean"]
+
+
+@pytest.mark.parametrize("misalign,offset", [(12.0, 0.0), (4.0, 3.0)])
+def test_monitor_detects_a_simulated_misalignment(tmp_path, misalign, offset):
+    out = tmp_path / "mon"
+    cfg = compose_cfg("monitor", [f"paths.output_dir={out}", "scenario.frames=45", "scenario.onset_frame=30",
+                                  f"scenario.misalign_deg={misalign}", f"scenario.offset_mm={offset}",
+                                  "scenario.image_size=[128,128]"])
+    s = run_monitor(cfg)
+    assert s["detected"] and s["detection_delay_frames"] <= 4 and s["false_alarms"] == 0
+    assert (out / "monitor.csv").exists() and (out / "monitor.png").exists()
+
+
+def test_monitor_is_quiet_on_a_steady_insertion(tmp_path):
+    cfg = compose_cfg("monitor", [f"paths.output_dir={tmp_path}", "scenario.frames=45", "scenario.onset_frame=30",
+                                  "scenario.misalign_deg=0", "scenario.image_size=[128,128]"])
+    s = run_monitor(cfg)
+    assert s["flagged_frames"] == 0 and not s["detected"]

@@ -1,0 +1,187 @@
+"""Needle determination, the paper's metrics and the monitor on analytic cases."""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from advseg.needle import MisalignmentMonitor, MonitorConfig, NeedleConfig, evaluate_frame, find_needle, summarise
+from advseg.needle.metrics import continuity
+
+
+def band(shape, p0_rc, p1_rc, half_width):
+    """Boolean band of pixels within half_width of the segment p0-p1 (flat ends)."""
+    rows, cols = np.mgrid[: shape[0], : shape[1]]
+    p0, p1 = np.array(p0_rc, float), np.array(p1_rc, float)
+    v = p1 - p0
+    L = np.hypot(*v)
+    u = v / L
+    rel_r, rel_c = rows - p0[0], cols - p0[1]
+    t = rel_r * u[0] + rel_c * u[1]
+    d = np.abs(rel_r * u[1] - rel_c * u[0])
+    return (t >= 0) & (t <= L) & (d <= half_width)
+
+
+@pytest.mark.parametrize("angle", [5.0, 20.0, 45.0, 70.0, 89.0])
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_drawn_line_gives_its_angle_and_tip(angle, side):
+    shape = (300, 320)
+    a = math.radians(angle)
+    L = 180.0
+    if side == "left":
+        entry = (0.0 if angle > 45 else 40.0, 0.0)  # enters at the top-left or the left border
+        tip = (entry[0] + L * math.sin(a), entry[1] + L * math.cos(a))
+        expected = angle
+    else:
+        entry = (0.0 if angle > 45 else 40.0, shape[1] - 1.0)
+        tip = (entry[0] + L * math.sin(a), entry[1] - L * math.cos(a))
+        expected = 180.0 - angle
+    m = band(shape, entry, tip, 0.5)
+    n = find_needle(m)
+    assert n is not None
+    assert n.angle_deg == pytest.approx(expected % 180, abs=0.5)
+    assert math.hypot(n.tip[0] - tip[0], n.tip[1] - tip[1]) < 1.5
+    assert n.length_mm == pytest.approx(L, abs=2.0)
+
+
+def test_vertical_needle_and_anisotropic_spacing():
+    m = np.zeros((200, 100), bool)
+    m[0:150, 49:52] = True
+    n = find_needle(m, spacing=(0.1, 0.2))
+    assert n.angle_deg == pytest.approx(90.0, abs=0.1)
+    assert n.tip[0] == pytest.approx(149.0, abs=0.5)
+    assert n.length_mm == pytest.approx(149 * 0.1, abs=0.05)
+    # 45 degrees in pixels is not 45 degrees in mm when rows and columns differ in size.
+    d = band((200, 200), (0, 0), (150, 150), 0.6)
+    n = find_needle(d, spacing=(0.1, 0.2))
+    assert n.angle_deg == pytest.approx(math.degrees(math.atan2(0.1, 0.2)), abs=0.5)
+
+
+def test_tip_rules():
+    m = band((200, 200), (150, 20), (40, 180), 1.0)  # rising to the right, entering nowhere near a border
+    deep = find_needle(m, cfg=NeedleConfig(tip_rule="deepest"))
+    assert deep.tip[0] == pytest.approx(150, abs=1.5)
+    left = find_needle(m, cfg=NeedleConfig(tip_rule="entry_left"))
+    assert left.tip[1] == pytest.approx(180, abs=1.5)
+    right = find_needle(m, cfg=NeedleConfig(tip_rule="entry_right"))
+    assert right.tip[1] == pytest.approx(20, abs=1.5)
+    with pytest.raises(ValueError, match="tip_rule"):
+        NeedleConfig(tip_rule="left")
+
+
+def test_broken_needle_parts_join_and_outliers_drop():
+    m = band((200, 300), (20, 0), (120, 250), 2.0)
+    gap = band((200, 300), (60, 100), (80, 150), 4.0)
+    m &= ~gap  # two collinear parts
+    m[170:190, 20:40] = True  # a blob off the axis: an outlier
+    n = find_needle(m)
+    assert n.n_parts == 2
+    assert n.angle_deg == pytest.approx(math.degrees(math.atan2(100, 250)), abs=0.5)
+    assert n.tip[1] == pytest.approx(250, abs=2.0)
+
+
+def test_empty_and_noise_masks_are_no_needle():
+    assert find_needle(np.zeros((64, 64), bool)) is None
+    rng = np.random.default_rng(0)
+    noise = rng.uniform(size=(64, 64)) > 0.995  # isolated pixels
+    assert find_needle(noise) is None
+    r = evaluate_frame(noise, np.zeros((64, 64), bool), (0.1, 0.1))
+    assert r.metrics["false_positive"] == 0.0 and math.isnan(r.metrics["iou"])
+
+
+def test_shifted_mask_gives_tip_error_k_times_spacing():
+    gt = band((200, 300), (100, 0), (100, 200), 3.0)
+    k = 7
+    pred = np.roll(gt, k, axis=1)
+    r = evaluate_frame(pred, gt, spacing=(0.08, 0.05)).metrics
+    assert r["tip_error_mm"] == pytest.approx(k * 0.05, abs=1e-6)
+    assert r["angle_error_deg"] == pytest.approx(0.0, abs=1e-6)
+    pred_v = np.roll(gt, 4, axis=0)
+    r = evaluate_frame(pred_v, gt, spacing=(0.08, 0.05)).metrics
+    assert r["center_error_mm"] == pytest.approx(4 * 0.08, abs=1e-6)
+
+
+def test_continuity_with_gaps_of_known_length():
+    gt = np.zeros((100, 200), bool)
+    gt[40:50, 20:180] = True  # long axis 160 px (centres span 159)
+    assert continuity(gt, gt) == pytest.approx(1.0, abs=0.01)
+    pred = gt.copy()
+    pred[:, 60:80] = False  # a 20-pixel gap
+    assert continuity(pred, gt) == pytest.approx(1 - 20 / 159, abs=0.01)
+    thin = gt.copy()
+    thin[40:44] = False  # 6 of 10 rows predicted: below T_con = 70 %
+    assert continuity(thin, gt) == pytest.approx(0.0, abs=0.01)
+    thick = gt.copy()
+    thick[40:42] = False  # 8 of 10: above
+    assert continuity(thick, gt) == pytest.approx(1.0, abs=0.01)
+
+
+def test_recall_and_precision_are_not_swapped():
+    gt = np.zeros((50, 50), bool)
+    gt[20:24, 5:45] = True  # 160 px
+    pred = np.zeros_like(gt)
+    pred[20:24, 5:25] = True  # half of the needle, nothing else: precision 1, recall 0.5
+    r = evaluate_frame(pred, gt, (1, 1)).metrics
+    assert r["precision"] == pytest.approx(1.0) and r["recall"] == pytest.approx(0.5)
+    big = np.zeros_like(gt)
+    big[18:26, 5:45] = True  # all of it and as much again: recall 1, precision 0.5
+    r = evaluate_frame(big, gt, (1, 1)).metrics
+    assert r["recall"] == pytest.approx(1.0) and r["precision"] == pytest.approx(0.5)
+
+
+def test_ground_truth_as_prediction_is_perfect(sim_dataset):
+    from advseg.data.format import list_stems, parse_info, read_png
+
+    spacing = parse_info(sim_dataset / "dataset.json").pixel_spacing_mm
+    rows = []
+    for stem, path in list_stems(sim_dataset / "masks").items():
+        gt = read_png(path) > 0
+        rows.append(evaluate_frame(gt, gt, spacing).metrics)
+    s = summarise(rows)
+    assert s["n_frames"] == 36 and s["n_frames_with_needle"] > 20
+    assert s["iou"]["mean"] == 1.0 and s["recall"]["mean"] == 1.0 and s["precision"]["mean"] == 1.0
+    assert s["tip_error_mm"]["mean"] == 0.0 and s["angle_error_deg"]["mean"] == 0.0
+    # Continuity as the paper defines it is below 1 even here: the lines across the ROI near the
+    # needle's rounded ends are less than 70 % filled.
+    assert s["center_error_mm"]["mean"] == 0.0 and s["continuity"]["mean"] > 0.9
+    assert s["false_positive_frames"] == 0
+
+
+def test_needle_fit_agrees_with_the_simulator_geometry(sim_dataset):
+    from advseg.data.format import parse_info, read_manifest, read_png
+
+    spacing = parse_info(sim_dataset / "dataset.json").pixel_spacing_mm
+    for r in read_manifest(sim_dataset):
+        if r["has_needle"] != "True" or float(r["visible_length_mm"]) < 10:
+            continue
+        n = find_needle(read_png(sim_dataset / "masks" / f"{r['id']}.png") > 0, spacing)
+        assert abs((n.angle_deg - float(r["angle_deg"]) + 90) % 180 - 90) < 2.0
+        if r["tip_visible"] == "True":
+            err = math.hypot((n.tip[0] - float(r["tip_row"])) * spacing[0], (n.tip[1] - float(r["tip_col"])) * spacing[1])
+            assert err < float(r["needle_diameter_mm"])  # the mask's round cap is half a diameter past the tip
+
+
+def test_monitor_flags_misalignment_and_not_steady_insertion():
+    mon = MisalignmentMonitor(MonitorConfig(n_ring=25, t_mis=0.4))
+    shape = (200, 300)
+    flags = []
+    for f in range(60):
+        length = 40 + 2 * f  # steady insertion: the shaft grows
+        if f >= 40:
+            length = max(10.0, 120 - 30 * (f - 40))  # the probe turns away: the visible shaft collapses
+        m = band(shape, (20, 0), (20 + length * 0.5, length), 2.0)
+        flags.append(mon.update(m).misaligned)
+    assert not any(flags[:40])
+    assert any(flags[40:44])  # flagged within a few frames
+    assert all(flags[44:])  # and held while the needle is lost
+
+
+
+def test_many_parts_some_joining_some_not():
+    m = np.zeros((120, 200), bool)
+    for c0 in range(10, 190, 30):  # six collinear dashes
+        m[60:63, c0 : c0 + 15] = True
+    m[5:9, 5:9] = m[100:104, 150:154] = m[20:23, 100:104] = True  # three off-axis blobs
+    n = find_needle(m)
+    assert n.n_parts == 6 and n.angle_deg == pytest.approx(0.0, abs=0.5)
