@@ -6,10 +6,12 @@ Rotations are built with :mod:`scipy.spatial.transform` rather than hand-written
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-__all__ = ["make_transform", "invert", "apply", "translation", "rot_z", "compose"]
+__all__ = ["make_transform", "invert", "apply", "translation", "rot_z", "compose", "ImageGrid"]
 
 
 def make_transform(rotation: np.ndarray | Rotation | None = None, translation_xyz=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -52,3 +54,45 @@ def apply(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Apply ``T`` to points of shape (..., 3)."""
     pts = np.asarray(points, float)
     return pts @ T[:3, :3].T + T[:3, 3]
+
+
+@dataclass(frozen=True)
+class ImageGrid:
+    """Image-to-probe calibration of a linear probe: the pixel grid of the plane y = 0.
+
+    u = column (+x, centred on the footprint), v = row (+z, from the lens offset); a scaled rigid
+    map, like PLUS's ``ImageToProbe``.
+    """
+
+    rows: int
+    cols: int
+    width_mm: float
+    depth_mm: float
+    lens_offset_mm: float = 0.0
+
+    @property
+    def spacing(self) -> tuple[float, float]:
+        """Pixel spacing (row, col) in mm; the physical field of view is kept for any size."""
+        return self.depth_mm / self.rows, self.width_mm / self.cols
+
+    def x_mm(self) -> np.ndarray:
+        return (np.arange(self.cols) - (self.cols - 1) / 2) * self.spacing[1]
+
+    def z_mm(self) -> np.ndarray:
+        return np.arange(self.rows) * self.spacing[0] + self.lens_offset_mm
+
+    def to_pixel(self, x: np.ndarray | float, z: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """Probe-frame (x, z) in mm -> (row, col) as floats."""
+        sz, sx = self.spacing
+        return (np.asarray(z) - self.lens_offset_mm) / sz, np.asarray(x) / sx + (self.cols - 1) / 2
+
+    def to_probe(self, rows: np.ndarray | float, cols: np.ndarray | float) -> np.ndarray:
+        """(row, col) pixels -> probe-frame points (x, 0, z) in mm, shape (..., 3)."""
+        sz, sx = self.spacing
+        x = (np.asarray(cols, float) - (self.cols - 1) / 2) * sx
+        z = np.asarray(rows, float) * sz + self.lens_offset_mm
+        return np.stack([x, np.zeros_like(x), z], axis=-1)
+
+    def in_view(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        row, col = self.to_pixel(x, z)
+        return (row >= -0.5) & (row <= self.rows - 0.5) & (col >= -0.5) & (col <= self.cols - 0.5)

@@ -1,7 +1,8 @@
 """Built-in B-mode ultrasound needle simulator (3-D scene, any probe pose)."""
 
 from .config import SimConfig
-from .render import Frame, ImageGrid, Renderer, beam_width, elevation_weight
+from ..transforms import ImageGrid
+from .render import Frame, Renderer, beam_width, elevation_weight
 from .scene import Needle, Scene, sample_scene
 from .sweeps import misaligned_pose, plan_insertion, plan_transverse, render_sweep, simulate_dataset
 

@@ -13,43 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import correlate1d
 
-from ..transforms import apply, invert
+from ..transforms import ImageGrid, apply, invert
 from .config import SimConfig
 from .scene import Fascia, Hypoechoic, Needle, Rod, Scene
 
 FOUR_LN2 = 4.0 * np.log(2.0)
 LOG_RAYLEIGH_MEAN_DB = -2.51  # E[20 log10 |S|] for a unit-power complex Gaussian S
-
-
-@dataclass(frozen=True)
-class ImageGrid:
-    """Pixel grid of the image plane y = 0 in the probe frame: u = column (+x), v = row (+z)."""
-
-    rows: int
-    cols: int
-    width_mm: float
-    depth_mm: float
-    lens_offset_mm: float = 0.0
-
-    @property
-    def spacing(self) -> tuple[float, float]:
-        """Pixel spacing (row, col) in mm; the physical field of view is kept for any size."""
-        return self.depth_mm / self.rows, self.width_mm / self.cols
-
-    def x_mm(self) -> np.ndarray:
-        return (np.arange(self.cols) - (self.cols - 1) / 2) * self.spacing[1]
-
-    def z_mm(self) -> np.ndarray:
-        return np.arange(self.rows) * self.spacing[0] + self.lens_offset_mm
-
-    def to_pixel(self, x: np.ndarray | float, z: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-        """Probe-frame (x, z) in mm -> (row, col) as floats."""
-        sz, sx = self.spacing
-        return (np.asarray(z) - self.lens_offset_mm) / sz, np.asarray(x) / sx + (self.cols - 1) / 2
-
-    def in_view(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-        row, col = self.to_pixel(x, z)
-        return (row >= -0.5) & (row <= self.rows - 0.5) & (col >= -0.5) & (col <= self.cols - 0.5)
 
 
 @dataclass
@@ -299,19 +268,37 @@ class Renderer:
         image = self._bmode(echo, coherent, scatterers, im, rng)
         return Frame(image, mask, record)
 
+    def needle_mask(self, scene: Scene, T_world_probe: np.ndarray) -> tuple[np.ndarray, dict]:
+        """Ground-truth mask and record only, without rendering the B-mode image (fast)."""
+        nd = scene.needle
+        if nd is None or nd.length <= 0:
+            return np.zeros((self.grid.rows, self.grid.cols), dtype=bool), {"has_needle": False}
+        T_pw = invert(T_world_probe)
+        s, p, visible, a, d = needle_visibility(nd, T_pw, self.grid, scene.imaging)
+        mask, _, _ = self._shaft(nd, a, d, scene.imaging)
+        return mask, self._needle_record(nd, s, p, visible, a + nd.length * d, d, mask)
+
+    def _shaft(self, nd: Needle, a: np.ndarray, d: np.ndarray, im: dict):
+        """Mask (visible part, one diameter wide) and the projected shaft geometry in its window."""
+        g = self.grid
+        mask = np.zeros((g.rows, g.cols), dtype=bool)
+        sub = _rod_window(a, d, nd.length, nd.diameter, g)
+        geo = None
+        if sub is not None:
+            geo = _RodGeometry(a, d, nd.length, self.X[sub], self.Z[sub])
+            r = nd.diameter / 2
+            in_beam = np.abs(geo.y) <= beam_width(geo.cz, im) / 2
+            mask[sub] = (geo.offset**2 + geo.along**2 <= r * r) & in_beam
+        return mask, sub, geo
+
     def _needle(self, nd: Needle, T_pw: np.ndarray, echo, coherent, im: dict, px: float):
         g = self.grid
         s, p, visible, a, d = needle_visibility(nd, T_pw, g, im)
         beta = np.degrees(np.arcsin(min(abs(d[2]), 1.0)))
         shaft = specular_brightness(beta, nd.shaft_min_fraction, nd.shaft_beta0_deg)
-        mask = np.zeros((g.rows, g.cols), dtype=bool)
-        sub = _rod_window(a, d, nd.length, nd.diameter, g)
+        mask, sub, geo = self._shaft(nd, a, d, im)
         if sub is not None:
-            geo = _RodGeometry(a, d, nd.length, self.X[sub], self.Z[sub])
             coherent[sub] += _rod_echo(geo, nd.diameter, nd.shaft_amplitude, shaft, im, px)
-            r = nd.diameter / 2
-            in_beam = np.abs(geo.y) <= beam_width(geo.cz, im) / 2
-            mask[sub] = (geo.offset**2 + geo.along**2 <= r * r) & in_beam
 
         tip = a + nd.length * d
         tip_w = float(elevation_weight(tip[1], tip[2], im))

@@ -1,0 +1,179 @@
+"""Simulated repositioning trials (paper Table II): misalign, detect, search, fit, reposition.
+
+A trial: a needle in simulated tissue; the probe starts in plane, is shifted by ``dP`` along its
+short axis and turned by ``dtheta`` about its centre line; the monitor watches the needle shrink;
+a transverse search (probe turned 90 degrees, stepping along its short axis) gives one crossing
+point per frame; DBSCAN + RANSAC fit the needle in {b}; Eq. (6) repositions the probe.
+
+The expensive part (rendering and segmenting the frames) is done once per trial
+(:func:`prepare_trial`); noise models are applied afterwards (:func:`evaluate_trial`), so a
+sensitivity study over noise levels re-uses the same frames.
+
+Noise sources (all from config, :class:`NoiseConfig`):
+- robot tracking noise: a random rigid error on every frame's reported pose;
+- hand-eye calibration error: one rigid error per trial, between true and believed probe poses,
+  also corrupting the executed motion (it is commanded through the believed calibration);
+- latency: image/pose time-stamp offset, a shift of ``speed * latency`` along the sweep;
+- segmentation jitter (mm, in the image plane), outlier detections (random points) and dropouts;
+- tissue deformation: the needle moves with the tissue the probe drags while it is repositioned,
+  ``deformation_per_mm`` per mm of probe motion (translation + footprint half-length x rotation),
+  a crude stand-in for the non-rigid effects that make real errors grow with misalignment.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..needle import MisalignmentMonitor, MonitorConfig, NeedleConfig
+from ..sim import Renderer, SimConfig, misaligned_pose, sample_scene
+from ..sim.render import needle_visibility
+from ..transforms import apply, compose, invert, make_transform, rot_z, translation
+from .localize import NeedleNotFound, fit_needle_3d, short_line_point
+from .reposition import plane_errors, reposition
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    tracking_mm: float = 0.1
+    tracking_deg: float = 0.1
+    calibration_mm: float = 0.2
+    calibration_deg: float = 0.2
+    latency_ms: float = 10.0
+    segmentation_jitter_mm: float = 0.2
+    outlier_rate: float = 0.05
+    dropout_rate: float = 0.05
+    deformation_per_mm: float = 0.03
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Transverse search: probe turned by ``turn_deg``, ``range_mm`` along its short axis in ``step_mm`` steps."""
+
+    turn_deg: float = 90.0
+    range_mm: float = 20.0
+    step_mm: float = 0.5
+    speed_mm_s: float = 10.0
+    correction: str = "centre"  # centre (the paper's slice-thickness correction) | top
+    dbscan_eps_mm: float = 1.5
+    dbscan_min_samples: int = 3
+    ransac_residual_mm: float = 0.6
+    ransac_max_trials: int = 1000
+    min_points: int = 5
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    image_size: tuple[int, int] = (256, 256)
+    insertion_angle_deg: tuple[float, float] = (15.0, 40.0)
+    monitor_frames: int = 8  # in-plane frames fed to the monitor before the misalignment
+    success_fraction: float = 0.3  # visible again: at least this share of the in-plane visible length
+    footprint_half_mm: float = 25.65
+
+
+@dataclass
+class TrialData:
+    """What one trial saw before any noise: true poses, detected crossing pixels, monitor result."""
+
+    scene: object
+    theta_deg: float
+    dp_mm: float
+    T_mis: np.ndarray
+    search_poses: list[np.ndarray]
+    detections: list[tuple[float, float] | None]
+    reference_length_mm: float
+    monitor_flagged: bool
+    seed: int
+
+
+def _random_rigid(rng: np.random.Generator, sigma_mm: float, sigma_deg: float) -> np.ndarray:
+    rot = Rotation.from_rotvec(np.radians(rng.normal(0.0, sigma_deg, 3))) if sigma_deg > 0 else None
+    return make_transform(rot, rng.normal(0.0, sigma_mm, 3) if sigma_mm > 0 else (0.0, 0.0, 0.0))
+
+
+def visible_length(scene, T_world_probe: np.ndarray, renderer: Renderer) -> float:
+    s, p, vis, a, d = needle_visibility(scene.needle, invert(T_world_probe), renderer.grid, scene.imaging)
+    return float(vis.sum() * (s[1] - s[0]) * math.hypot(d[0], d[2]))
+
+
+def prepare_trial(seed: int, theta_deg: float, dp_mm: float, sim: SimConfig, renderer: Renderer, trial: TrialConfig,
+                  search: SearchConfig, segment=None, monitor_cfg: MonitorConfig | None = None) -> TrialData:
+    """Render (masks, or images for ``segment``) for one trial; ``segment(image) -> mask``."""
+    rng = np.random.default_rng(seed)
+    cfg = SimConfig.from_dict({**sim.to_dict(), "needle": {**sim.to_dict()["needle"],
+                                                          "insertion_angle_deg": list(trial.insertion_angle_deg)}})
+    scene = sample_scene(rng, cfg, with_needle=True)
+    scene.needle.length = scene.needle.max_length
+    spacing = renderer.grid.spacing
+
+    def mask_at(T):
+        if segment is None:
+            return renderer.needle_mask(scene, T)[0]
+        return segment(renderer.render(scene, T, rng).image)
+
+    T0 = np.eye(4)
+    T_mis = misaligned_pose(theta_deg, dp_mm, T0)
+    mon = MisalignmentMonitor(monitor_cfg or MonitorConfig(min_history=min(5, trial.monitor_frames)), spacing=spacing)
+    for _ in range(trial.monitor_frames):
+        mon.update(mask_at(T0))
+    flagged = any(mon.update(mask_at(T_mis)).misaligned for _ in range(3))
+
+    ys = np.arange(-search.range_mm / 2, search.range_mm / 2 + 1e-9, search.step_mm)
+    poses = [compose(T_mis, rot_z(search.turn_deg), translation(y=float(y))) for y in ys]
+    nd_cfg = NeedleConfig(tip_rule="deepest", min_area_px=2)
+    detections = [short_line_point(mask_at(T), spacing, search.correction, nd_cfg) for T in poses]
+    return TrialData(scene, theta_deg, dp_mm, T_mis, poses, detections, visible_length(scene, T0, renderer), flagged, seed)
+
+
+def evaluate_trial(data: TrialData, noise: NoiseConfig, search: SearchConfig, trial: TrialConfig,
+                   renderer: Renderer, noise_seed: int) -> dict:
+    """Apply the noise models to a prepared trial, fit the needle, reposition, and score."""
+    rng = np.random.default_rng(noise_seed)
+    grid = renderer.grid
+    E = _random_rigid(rng, noise.calibration_mm, noise.calibration_deg)  # believed = true . E
+    lag = search.speed_mm_s * noise.latency_ms / 1000.0
+    points = []
+    depth = grid.depth_mm
+    for T, det in zip(data.search_poses, data.detections):
+        if rng.uniform() < noise.dropout_rate:
+            continue
+        if rng.uniform() < noise.outlier_rate:
+            det = (rng.uniform(0, grid.rows - 1), rng.uniform(0, grid.cols - 1))
+        elif det is None:
+            continue
+        p = grid.to_probe(*det)
+        if noise.segmentation_jitter_mm > 0:
+            p = p + np.array([rng.normal(0, noise.segmentation_jitter_mm), 0.0, rng.normal(0, noise.segmentation_jitter_mm)])
+        p[2] = min(max(p[2], 0.0), depth)
+        believed = T @ E @ _random_rigid(rng, noise.tracking_mm, noise.tracking_deg) @ translation(y=lag)
+        points.append(apply(believed, p))
+    out = {"theta_deg": data.theta_deg, "dp_mm": data.dp_mm, "seed": data.seed, "n_points": len(points),
+           "monitor_flagged": data.monitor_flagged}
+    try:
+        line = fit_needle_3d(np.array(points), search.dbscan_eps_mm, search.dbscan_min_samples,
+                             search.ransac_residual_mm, search.ransac_max_trials, search.min_points, seed=noise_seed)
+    except NeedleNotFound as e:
+        return {**out, "found": False, "success": False, "e_p_mm": math.nan, "e_theta_deg": math.nan, "reason": str(e)}
+    believed_mis = data.T_mis @ E @ _random_rigid(rng, noise.tracking_mm, noise.tracking_deg)
+    adj = reposition(line.point, line.direction, believed_mis)
+    delta = compose(translation(y=adj.dp_mm), rot_z(adj.dtheta_deg))
+    T_new = data.T_mis @ E @ delta @ invert(E)  # the motion is commanded through the believed calibration
+
+    nd = data.scene.needle
+    moved = abs(adj.dp_mm) + trial.footprint_half_mm * math.radians(abs(adj.dtheta_deg))
+    drag = np.zeros(3)
+    if noise.deformation_per_mm > 0:
+        lateral = np.cross([0.0, 0.0, 1.0], nd.direction)
+        lateral /= max(np.linalg.norm(lateral), 1e-12)
+        drag = rng.normal(0.0, noise.deformation_per_mm * moved) * lateral
+    moved_needle = replace(nd, entry=nd.entry + drag)
+    e_p, e_th = plane_errors(moved_needle.entry + 0.5 * nd.length * nd.direction, nd.direction, T_new)
+    scene_after = replace(data.scene, needle=moved_needle)
+    vis = visible_length(scene_after, T_new, renderer)
+    return {**out, "found": True, "success": bool(vis >= trial.success_fraction * data.reference_length_mm),
+            "e_p_mm": e_p, "e_theta_deg": e_th, "dp_applied_mm": adj.dp_mm, "dtheta_applied_deg": adj.dtheta_deg,
+            "fit_rms_mm": line.rms_mm, "n_inliers": int(line.inliers.sum()), "visible_after_mm": vis,
+            "visible_in_plane_mm": data.reference_length_mm}

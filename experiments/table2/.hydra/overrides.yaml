@@ -1,0 +1,1 @@
+- paths.output_dir=experiments/table2

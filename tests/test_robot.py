@@ -1,0 +1,140 @@
+"""Robot geometry: frames, the 3-D needle fit, Eq. (6) and simulated repositioning trials."""
+
+import json
+import math
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from scipy.spatial.transform import Rotation
+
+from advseg.robot import NeedleNotFound, ProbeCalibration, eq6, eq6_as_printed, fit_needle_3d, plane_errors, reposition
+from advseg.robot.trial import NoiseConfig, SearchConfig, TrialConfig, evaluate_trial, prepare_trial
+from advseg.sim import Renderer, SimConfig, misaligned_pose
+from advseg.transforms import ImageGrid, apply, compose, invert, make_transform, rot_z, translation
+from conftest import compose_cfg
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _random_pose(rng):
+    return make_transform(Rotation.from_rotvec(rng.normal(0, 1, 3)), rng.normal(0, 100, 3))
+
+
+def test_transform_round_trips_are_exact():
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        T = _random_pose(rng)
+        np.testing.assert_allclose(invert(T) @ T, np.eye(4), atol=1e-12)
+        p = rng.normal(0, 50, (20, 3))
+        np.testing.assert_allclose(apply(invert(T), apply(T, p)), p, atol=1e-9)
+    np.testing.assert_allclose(rot_z(90.0)[:3, :3] @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+
+
+def test_pixels_to_base_round_trip_through_the_calibration_chain():
+    rng = np.random.default_rng(1)
+    cal = ProbeCalibration(ImageGrid(657, 671, 51.3, 50.0, 1.5), T_flange_probe=_random_pose(rng))
+    T_bf = _random_pose(rng)
+    rows, cols = rng.uniform(0, 656, 50), rng.uniform(0, 670, 50)
+    pts = cal.pixels_to_base(rows, cols, T_bf)
+    r2, c2, y = cal.base_to_pixels(pts, T_bf)
+    np.testing.assert_allclose(r2, rows, atol=1e-9)
+    np.testing.assert_allclose(c2, cols, atol=1e-9)
+    np.testing.assert_allclose(y, 0.0, atol=1e-9)
+    # The image centre column on the first row is the probe origin shifted by the lens offset.
+    p = cal.grid.to_probe(0.0, 335.0)
+    np.testing.assert_allclose(p, [0.0, 0.0, 1.5], atol=1e-12)
+    np.testing.assert_allclose(cal.flange_for_probe(cal.base_from_probe(T_bf)), T_bf, atol=1e-9)
+
+
+def test_3d_line_recovered_from_noisy_points_with_outliers():
+    rng = np.random.default_rng(2)
+    d = np.array([0.8, 0.1, 0.59])
+    d /= np.linalg.norm(d)
+    p0 = np.array([10.0, -5.0, 20.0])
+    t = np.linspace(-10, 10, 40)
+    pts = p0 + np.outer(t, d) + rng.normal(0, 0.15, (40, 3))
+    outliers = p0 + rng.uniform(-15, 15, (8, 3))
+    line = fit_needle_3d(np.vstack([pts, outliers]), eps_mm=1.5, residual_mm=0.6, seed=0)
+    assert abs(line.direction @ d) > math.cos(math.radians(1.0))
+    assert line.distance(p0[None])[0] < 0.1
+    assert line.inliers[:40].mean() > 0.9 and line.inliers[40:].mean() < 0.3
+    assert line.rms_mm < 0.3
+    with pytest.raises(NeedleNotFound, match="at least 5 needed"):
+        fit_needle_3d(pts[:3])
+    with pytest.raises(NeedleNotFound, match="DBSCAN"):
+        fit_needle_3d(rng.uniform(-100, 100, (10, 3)), eps_mm=0.5)
+
+
+@pytest.mark.parametrize("phi", [10.0, -10.0, 25.0, -25.0])
+@pytest.mark.parametrize("c", [3.0, -3.0])
+def test_eq6_signed_angle_and_offset_in_all_quadrants(phi, c):
+    u = np.array([math.cos(math.radians(phi)), math.sin(math.radians(phi)), 0.0])
+    p0 = np.array([0.0, c, 12.0])  # the needle's projection crosses x = 0 at y = c
+    p1, p2 = p0 - 7 * u, p0 + 9 * u
+    dp, dth = eq6(p1, p2)
+    assert dp == pytest.approx(c, abs=1e-9) and dth == pytest.approx(phi, abs=1e-9)
+    assert eq6(p2, p1) == pytest.approx((dp, dth))  # the points are ordered internally
+    assert eq6_as_printed(p1, p2) == pytest.approx(abs(phi), abs=1e-9)  # the printed form loses the sign
+
+
+def test_eq6_offset_is_not_minus_the_shift():
+    # A 3 mm shift with a 10 degree rotation needs a 3 / cos(10 deg) move along the short axis.
+    T = misaligned_pose(10.0, 3.0)
+    adj = reposition(np.array([0.0, 0.0, 20.0]), np.array([1.0, 0.0, 0.0]), T)
+    assert abs(adj.dp_mm) == pytest.approx(3.0 / math.cos(math.radians(10.0)), rel=1e-9)
+    assert adj.dtheta_deg == pytest.approx(-10.0, abs=1e-9)
+    e_p, e_th = plane_errors(np.array([5.0, 0.0, 20.0]), np.array([1.0, 0.0, 0.0]), adj.T_new)
+    assert e_p < 1e-9 and e_th < 1e-9
+
+
+def test_noise_free_simulated_trial_repositions_exactly():
+    sim = SimConfig()
+    r = Renderer(sim, 512, 512)
+    zero = NoiseConfig(**{k: 0.0 for k in asdict(NoiseConfig())})
+    trial, search = TrialConfig(), SearchConfig()
+    for theta, dp in ((15.0, 6.0), (-10.0, 3.0)):
+        data = prepare_trial(7, theta, dp, sim, r, trial, search)
+        res = evaluate_trial(data, zero, search, trial, r, noise_seed=1)
+        assert res["found"] and res["success"] and data.monitor_flagged
+        assert res["e_p_mm"] < 0.1 and res["e_theta_deg"] < 0.1, res
+
+
+def test_reposition_cli_table_and_reproducibility(tmp_path):
+    over = ["grid.theta_deg=[5,15]", "grid.dp_mm=[0,6]", "grid.trials=2", "sensitivity.scales=[0,1]"]
+    a = compose_cfg("reposition", over + [f"paths.output_dir={tmp_path / 'a'}"])
+    b = compose_cfg("reposition", over + [f"paths.output_dir={tmp_path / 'b'}"])
+    from advseg.cli.reposition import run_reposition
+
+    ra, rb = run_reposition(a), run_reposition(b)
+    ja = json.loads((tmp_path / "a" / "results.json").read_text())
+    assert ja["n_trials"] == 8 and set(ja["e_p_mm"]) >= {"mean", "std"} and len(ja["cells"]) == 4
+    assert ja["n_success"] >= 7  # realistic noise can lose one; the committed 45-trial table has 45/45
+    assert (tmp_path / "a" / "table2.md").read_text() == (tmp_path / "b" / "table2.md").read_text()
+    assert ra["e_p_mm"] == rb["e_p_mm"]
+    for f in ("table2.csv", "errors.png", "trials.csv", "sensitivity.md"):
+        assert (tmp_path / "a" / f).exists()
+    # With every noise source off the errors vanish; the sensitivity study shows it.
+    zero = ja["sensitivity"]["calibration"]["x0"]
+    assert zero["e_p_mm"]["mean"] < 0.1 and zero["e_theta_deg"]["mean"] < 0.2
+
+
+def test_reposition_yaml_matches_noise_defaults():
+    cfg = yaml.safe_load((ROOT / "configs" / "reposition.yaml").read_text())
+    assert cfg["noise"] == asdict(NoiseConfig())
+    assert cfg["search"] == asdict(SearchConfig())
+    assert {k: (tuple(v) if isinstance(v, list) else v) for k, v in cfg["trial"].items()} == asdict(TrialConfig())
+
+
+def test_slice_thickness_study_shape():
+    from advseg.sim.slice_thickness import analytic_length, slice_thickness_study
+
+    rows = slice_thickness_study(np.array([0.0, 5.0, 30.0, 60.0, 85.0]), beam_width_mm=1.2, image_size=(164, 168))
+    s = [r["ssim"] for r in rows]
+    assert s[0] < s[2] < s[3] < s[4]
+    assert abs(s[1] - s[0]) < 0.05  # nearly flat for small misalignment
+    assert analytic_length(90.0, 30.0, 1.2) == pytest.approx(1.2 * math.tan(math.radians(30.0)))
+    r85 = rows[-1]
+    assert r85["visible_length_mm"] == pytest.approx(r85["analytic_length_mm"], rel=0.05)
