@@ -4,7 +4,7 @@ defaults:
   - paths: default
   - sim: default
   - needle: default
-  - monitor: default
+  - misalignment: default
   - override hydra/job_logging: stdout
 
 task_name: monitor

@@ -52,7 +52,7 @@ def run_monitor(cfg: DictConfig) -> dict:
     rows = []
     for spacing, image, mask, info in frames:
         if mon is None:
-            mon = MisalignmentMonitor(MonitorConfig(**to_dict(cfg.monitor)), NeedleConfig(**to_dict(cfg.needle)), spacing)
+            mon = MisalignmentMonitor(MonitorConfig(**to_dict(cfg.misalignment)), NeedleConfig(**to_dict(cfg.needle)), spacing)
         if segmenter is not None:
             mask = segmenter.predict(image).mask
         elif mask is None:
@@ -67,7 +67,7 @@ def run_monitor(cfg: DictConfig) -> dict:
         w.writeheader()
         w.writerows(rows)
     summary = {"n_frames": len(rows), "flagged_frames": int(sum(r["misaligned"] for r in rows)),
-               "monitor": to_dict(cfg.monitor), "source": cfg.source}
+               "monitor": to_dict(cfg.misalignment), "source": cfg.source}
     if cfg.source == "sim":
         onset = int(cfg.scenario.onset_frame)
         flags = [r["frame"] for r in rows if r["misaligned"]]

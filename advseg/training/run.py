@@ -63,7 +63,7 @@ def build_module(cfg: DictConfig, input_shape: tuple[int, int]) -> AdvSegModule:
     return module
 
 
-def build_trainer(cfg: DictConfig, module: AdvSegModule, out: Path) -> pl.Trainer:
+def build_trainer(cfg: DictConfig, module: AdvSegModule, out: Path, extra_callbacks: list | None = None) -> pl.Trainer:
     tcfg = to_dict(cfg.trainer)
     if tcfg.get("gradient_clip_val"):
         raise ValueError("trainer.gradient_clip_val is refused with manual optimisation; use optim.grad_clip")
@@ -82,12 +82,12 @@ def build_trainer(cfg: DictConfig, module: AdvSegModule, out: Path) -> pl.Traine
     hparams.update({f"loss/{k}": v for k, v in module.seg_loss.weights.items()}, seed=int(cfg.seed),
                    lambda_adv=module.lambda_adv, supervised_epochs=module.supervised_epochs,
                    adversarial_epochs=module.adversarial_epochs)
-    callbacks = [best, last, PhaseCheckpoint(ckpt_dir), RunSummary(out, best, hparams)]
+    callbacks = [best, last, PhaseCheckpoint(ckpt_dir), RunSummary(out, best, hparams), *(extra_callbacks or [])]
     return pl.Trainer(default_root_dir=str(out), callbacks=callbacks, logger=logger, use_distributed_sampler=False,
                       **tcfg)
 
 
-def train(cfg: DictConfig, overrides: list[str] | None = None) -> float:
+def train(cfg: DictConfig, overrides: list[str] | None = None, extra_callbacks: list | None = None) -> float:
     """Run both phases as configured; return the best value of ``cfg.monitor``."""
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -109,7 +109,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None) -> float:
     module = build_module(cfg, input_shape)
     if cfg.get("init_ckpt"):
         load_generator_weights(module, cfg.init_ckpt)
-    trainer = build_trainer(cfg, module, out)
+    trainer = build_trainer(cfg, module, out, extra_callbacks)
 
     meta = {"seed": int(cfg.seed), "git_commit": git_commit(), "packages": package_versions(), "hardware": hardware(),
             "run_name": cfg.get("run_name"), "loss": module.seg_loss.describe(), "input_shape": list(input_shape),

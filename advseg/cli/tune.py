@@ -1,0 +1,74 @@
+"""``scripts/tune.py``: an Optuna study whose trials are ordinary training runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from ..tune.study import make_pruner, make_sampler, open_study, parse_space, run_worker, storage_for, write_report
+from .common import to_dict
+
+# Keys of tune.yaml that are not training overrides.
+TUNE_KEYS = ("n_trials", "study_name", "storage", "sampler", "pruner", "worker_id", "timeout_s", "create_only",
+             "hparams_search", "task_name", "paths.output_dir")
+
+
+def train_overrides(task_overrides: list[str]) -> list[str]:
+    """The command line minus tune's own keys: what every trial's training config starts from."""
+    out = []
+    for o in task_overrides:
+        key = o.lstrip("+~").split("=", 1)[0]
+        if not any(key == k or key.startswith(k + ".") for k in TUNE_KEYS):
+            out.append(o)
+    return out
+
+
+def tune(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
+    from hydra import compose
+    from hydra.core.global_hydra import GlobalHydra
+
+    import optuna
+
+    if task_overrides is None:
+        from hydra.core.hydra_config import HydraConfig
+
+        task_overrides = list(HydraConfig.get().overrides.task)
+    out = Path(cfg.paths.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    hs = to_dict(cfg.hparams_search)
+    space = parse_space(hs["params"])
+    worker = int(cfg.worker_id)
+    sampler = make_sampler(cfg.sampler.name, int(cfg.sampler.seed) + worker)
+    study = open_study(str(cfg.study_name), storage_for(cfg.storage, out), hs.get("direction", "maximize"), sampler,
+                       make_pruner(to_dict(cfg.pruner)))
+    if cfg.get("create_only"):
+        print(f"study '{study.study_name}' ready at {cfg.storage or out / 'study.journal'}")
+        return {"created": study.study_name}
+    base = train_overrides(task_overrides)
+    monitor = hs.get("monitor", "val/iou")
+
+    def objective(trial: optuna.Trial, sampled: list[str]) -> float:
+        from optuna_integration import PyTorchLightningPruningCallback
+
+        from ..training.run import train
+
+        run_dir = out / "trials" / f"trial_{trial.number:04d}"
+        trial.set_user_attr("run_dir", str(run_dir))
+        overrides = base + sampled + [f"paths.output_dir={run_dir}", f"monitor={monitor}"]
+        config_dir = str(Path(__file__).resolve().parents[2] / "configs")
+        if not GlobalHydra.instance().is_initialized():
+            from hydra import initialize_config_dir
+
+            with initialize_config_dir(config_dir=config_dir, version_base="1.3"):
+                tcfg = compose("train", overrides=overrides)
+        else:
+            tcfg = compose("train", overrides=overrides)
+        callbacks = [] if cfg.pruner.name in ("none", None) else [PyTorchLightningPruningCallback(trial, monitor)]
+        return train(tcfg, overrides=overrides, extra_callbacks=callbacks)
+
+    ran = run_worker(study, space, int(cfg.n_trials), objective, cfg.get("timeout_s"))
+    report = write_report(study, out, space)
+    report["ran_by_this_worker"] = ran
+    print(f"study '{study.study_name}': {report['n_trials']} trials {report['states']}; best {report.get('best')}")
+    return report

@@ -1,0 +1,1 @@
+"""Optuna hyperparameter studies over Hydra-composed training runs."""

@@ -1,0 +1,75 @@
+"""Pruned search vs the paper's full random search, at equal trial counts, on a small quickstart.
+
+Both studies use the same random sampler seed, so they propose the same hyperparameters; the
+pruned one (median pruner on val/iou per epoch) stops unpromising trials early. Reported: the best
+value each reached and the compute each used (wall time and training epochs).
+
+    python scripts/bench_tune.py [--trials 8] [--out benchmarks]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import optuna
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def run(out: Path, trials: int, pruner: str, extra: list[str]) -> dict:
+    from hydra import compose, initialize_config_dir
+
+    from advseg.cli.tune import tune
+
+    over = ["experiment=quickstart", f"n_trials={trials}", f"paths.output_dir={out}", f"pruner.name={pruner}",
+            "pruner.n_startup_trials=2", "pruner.n_warmup_steps=1", "logger=null", "trainer.enable_progress_bar=false",
+            *extra]
+    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
+        cfg = compose("tune", overrides=over)
+    t0 = time.time()
+    report = tune(cfg, task_overrides=over)
+    wall = time.time() - t0
+    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(out / "study.journal")))
+    study = optuna.load_study(study_name="paper", storage=storage)
+    epochs = sum(len(t.intermediate_values) for t in study.trials)
+    return {"pruner": pruner, "best_value": report.get("best", {}).get("value"), "states": report["states"],
+            "wall_s": wall, "epochs_trained": epochs}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--trials", type=int, default=8)
+    ap.add_argument("--out", default=str(ROOT / "benchmarks"))
+    ap.add_argument("--work", default=str(ROOT / "outputs" / "bench_tune"))
+    args = ap.parse_args()
+    small = ["phases.supervised_epochs=4", "phases.adversarial_epochs=2", "data.simulate.n_sweeps=12",
+             "data.simulate.frames_per_sweep=12"]
+    work = Path(args.work)
+    res = {"trials": args.trials, "setting": "experiment=quickstart " + " ".join(small),
+           "full": run(work / "full", args.trials, "none", small),
+           "pruned": run(work / "pruned", args.trials, "median", small)}
+    res["compute_ratio_pruned_over_full"] = res["pruned"]["wall_s"] / res["full"]["wall_s"]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "tune.json").write_text(json.dumps(res, indent=2))
+    lines = ["# Pruned vs full random search", "", f"{args.trials} trials each, random sampler seed 0 (same proposals), "
+             f"`{res['setting']}`, 2 CPU cores. Produced by `python scripts/bench_tune.py`.", "",
+             "| search | best val IoU | trials complete / pruned / failed | training epochs | wall time (s) |",
+             "|---|---|---|---|---|"]
+    for k in ("full", "pruned"):
+        r = res[k]
+        s = r["states"]
+        lines.append(f"| {k} ({r['pruner']}) | {r['best_value']:.4f} | {s['COMPLETE']} / {s['PRUNED']} / {s['FAIL']} | "
+                     f"{r['epochs_trained']} | {r['wall_s']:.0f} |")
+    lines += ["", f"Compute of the pruned search: {res['compute_ratio_pruned_over_full']:.2f}x the full search."]
+    (out / "tune.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
