@@ -33,26 +33,46 @@ def run(out: Path, trials: int, pruner: str, extra: list[str]) -> dict:
         cfg = compose("tune", overrides=over)
     t0 = time.time()
     report = tune(cfg, task_overrides=over)
-    wall = time.time() - t0
+    return summarise(out, pruner, report, time.time() - t0)
+
+
+def summarise(out: Path, pruner: str, report: dict, wall: float) -> dict:
+    """Best value, trial states, wall time and training epochs (finished runs' epochs, pruned runs' reports)."""
     storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(out / "study.journal")))
     study = optuna.load_study(study_name="paper", storage=storage)
-    epochs = sum(len(t.intermediate_values) for t in study.trials)
+    epochs = 0
+    for t in study.trials:
+        metrics = Path(t.user_attrs.get("run_dir", "")) / "metrics.json"
+        epochs += json.loads(metrics.read_text())["epochs_run"] if metrics.exists() else len(t.intermediate_values)
     return {"pruner": pruner, "best_value": report.get("best", {}).get("value"), "states": report["states"],
             "wall_s": wall, "epochs_trained": epochs}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--trials", type=int, default=8)
+    ap.add_argument("--trials", type=int, default=6)
     ap.add_argument("--out", default=str(ROOT / "benchmarks"))
     ap.add_argument("--work", default=str(ROOT / "outputs" / "bench_tune"))
+    ap.add_argument("--recount", action="store_true", help="re-summarise finished studies in --work (keeps wall times)")
     args = ap.parse_args()
-    small = ["phases.supervised_epochs=4", "phases.adversarial_epochs=2", "data.simulate.n_sweeps=12",
+    small = ["phases.supervised_epochs=3", "phases.adversarial_epochs=1", "data.simulate.n_sweeps=12",
              "data.simulate.frames_per_sweep=12"]
     work = Path(args.work)
-    res = {"trials": args.trials, "setting": "experiment=quickstart " + " ".join(small),
-           "full": run(work / "full", args.trials, "none", small),
-           "pruned": run(work / "pruned", args.trials, "median", small)}
+    if args.recount:
+        old = json.loads((Path(args.out) / "tune.json").read_text())
+        res = dict(old)
+        for k in ("full", "pruned"):
+            storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(work / k / "study.journal")))
+            study = optuna.load_study(study_name="paper", storage=storage)
+            rep = {"best": {"value": study.best_value},
+                   "states": {s.name: sum(t.state == s for t in study.trials)
+                              for s in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED,
+                                        optuna.trial.TrialState.FAIL)}}
+            res[k] = summarise(work / k, old[k]["pruner"], rep, old[k]["wall_s"])
+    else:
+        res = {"trials": args.trials, "setting": "experiment=quickstart " + " ".join(small),
+               "full": run(work / "full", args.trials, "none", small),
+               "pruned": run(work / "pruned", args.trials, "median", small)}
     res["compute_ratio_pruned_over_full"] = res["pruned"]["wall_s"] / res["full"]["wall_s"]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -66,7 +86,9 @@ def main() -> None:
         s = r["states"]
         lines.append(f"| {k} ({r['pruner']}) | {r['best_value']:.4f} | {s['COMPLETE']} / {s['PRUNED']} / {s['FAIL']} | "
                      f"{r['epochs_trained']} | {r['wall_s']:.0f} |")
-    lines += ["", f"Compute of the pruned search: {res['compute_ratio_pruned_over_full']:.2f}x the full search."]
+    res["epoch_ratio_pruned_over_full"] = res["pruned"]["epochs_trained"] / max(res["full"]["epochs_trained"], 1)
+    lines += ["", f"Compute of the pruned search: {res['compute_ratio_pruned_over_full']:.2f}x the full search's wall "
+              f"time, {res['epoch_ratio_pruned_over_full']:.2f}x its training epochs."]
     (out / "tune.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

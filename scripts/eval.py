@@ -1,21 +1,14 @@
-"""Evaluate a checkpoint or a folder of predicted masks: python scripts/eval.py ckpt_path=... data.root=DIR"""
-
-import sys
+"""Evaluate a checkpoint or predicted masks: python scripts/eval.py ckpt_path=... data.root=DIR"""
 
 import hydra
 from omegaconf import DictConfig
 
 
 @hydra.main(config_path="../configs", config_name="eval", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    from advseg.cli.eval import evaluate
-    from advseg.data.format import DatasetError
+def main(cfg: DictConfig):
+    from advseg.cli.common import run_verb
 
-    try:
-        evaluate(cfg)
-    except (DatasetError, ValueError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+    return run_verb("advseg.cli.eval:evaluate", cfg)
 
 
 if __name__ == "__main__":

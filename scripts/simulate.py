@@ -1,20 +1,14 @@
 """Simulate a B-mode needle dataset: python scripts/simulate.py out=DIR n_sweeps=N ..."""
 
-import sys
-
 import hydra
 from omegaconf import DictConfig
 
 
 @hydra.main(config_path="../configs", config_name="simulate", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    from advseg.cli.simulate import simulate
+def main(cfg: DictConfig):
+    from advseg.cli.common import run_verb
 
-    try:
-        simulate(cfg)
-    except (ValueError, FileExistsError, KeyError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+    return run_verb("advseg.cli.simulate:simulate", cfg)
 
 
 if __name__ == "__main__":

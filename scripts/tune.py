@@ -1,23 +1,14 @@
 """Optuna study over training runs: python scripts/tune.py hparams_search=paper experiment=quickstart n_trials=20"""
 
-import sys
-
 import hydra
 from omegaconf import DictConfig
 
 
 @hydra.main(config_path="../configs", config_name="tune", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    import logging
+def main(cfg: DictConfig):
+    from advseg.cli.common import run_verb
 
-    logging.getLogger("lightning.pytorch").propagate = False
-    from advseg.cli.tune import tune
-
-    try:
-        tune(cfg)
-    except (ValueError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        sys.exit(2)
+    return run_verb("advseg.cli.tune:tune", cfg)
 
 
 if __name__ == "__main__":
