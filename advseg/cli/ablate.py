@@ -83,9 +83,7 @@ def ablate(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
             over = [f"experiment={row['experiment']}", *suite.get("common", []), *row.get("overrides", []), *user,
                     f"seed={seed}", f"run_name='{row['name']}'", f"paths.output_dir={run}"]
             last = run / "checkpoints" / "last.ckpt"
-            if (run / "metrics.json").exists():
-                pass  # trained; only the evaluation is missing
-            else:
+            if not (run / "metrics.json").exists():  # not trained, or killed: train or resume
                 if last.exists():
                     over.append(f"ckpt_path={last}")
                 train(_compose("train", over), overrides=over)
