@@ -18,7 +18,8 @@ def two_runs(sim_dataset, tmp_path_factory):
     for arch in ("unetplusplus", "deeplabv3plus"):
         run = tmp_path_factory.mktemp(arch)
         train(compose_cfg("train", tiny_train_overrides(run, sim_dataset) + ["debug=fast", f"generator={arch}",
-                                                                             "generator.encoder=resnet18"]))
+                                                                             "generator.encoder=mobilenet_v2",
+                                                                             "generator.decoder_channels=null"]))
         out[arch] = run / "checkpoints" / "phase2_adversarial.ckpt"
     return out
 
@@ -53,7 +54,8 @@ def test_ablation_suite_runs_skips_and_tabulates(sim_dataset, tmp_path):
         "common": [o for o in tiny_train_overrides(tmp_path, sim_dataset) if not o.startswith(("paths.", "generator=", "loss="))]
         + ["debug=fast", "data.image_size=[64,64]", "data.num_workers=0"],
         "runs": [{"name": "U-Net Dice", "experiment": "unet_dice"},
-                 {"name": "AdvSeg tiny", "experiment": "advsegnet2", "overrides": ["generator.encoder=resnet18"]}],
+                 {"name": "AdvSeg tiny", "experiment": "advsegnet2",
+                  "overrides": ["generator.encoder=mobilenet_v2", "generator.decoder_channels=null"]}],
     }
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(suite))

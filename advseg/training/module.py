@@ -154,6 +154,11 @@ class AdvSegModule(pl.LightningModule):
         self.log_dict(logs, on_epoch=True, on_step=False, batch_size=n)
         self.log("train/loss", total.detach(), on_epoch=True, on_step=False, prog_bar=True, batch_size=n)
 
+    def on_train_epoch_start(self) -> None:
+        if self.supervised_epochs and self.current_epoch == self.supervised_epochs:
+            # Phase 1's optimizer is done: drop its Adam moments so phase-2 checkpoints stay small.
+            self.optimizers()[0].optimizer.state.clear()
+
     def on_train_epoch_end(self) -> None:
         sup, gen, dis = self.lr_schedulers()
         opt_sup, opt_g, opt_d = self.optimizers()
