@@ -99,7 +99,9 @@ def ablate(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
 
     settings = {"suite": suite["path"], "git_commit": git_commit(), "seeds": suite["seeds"],
                 "common": suite.get("common", []), "user_overrides": user, "test_data": str(test_root),
-                "runs_trained_or_evaluated": len(done), "runs_skipped": len(skipped)}
+                "runs_trained_or_evaluated": len(done), "runs_skipped": len(skipped),
+                "run_commits": {p.name: json.loads((p / "meta.json").read_text()).get("git_commit")
+                                for p in sorted((out / "runs").glob("*")) if (p / "meta.json").exists()}}
     (report_dir / "settings.json").write_text(json.dumps(settings, indent=2))
     print(tables["md"])
     return {"done": done, "skipped": skipped, "tables": tables}
