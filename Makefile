@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow
+	$(PY) -m pytest -q -m slow || test $$? -eq 5  # exit 5: no test is marked slow yet
 
 bench: $(STAMP)
 	$(PY) scripts/bench_data.py
