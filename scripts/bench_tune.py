@@ -22,15 +22,13 @@ sys.path.insert(0, str(ROOT))
 
 
 def run(out: Path, trials: int, pruner: str, extra: list[str]) -> dict:
-    from hydra import compose, initialize_config_dir
-
+    from advseg.cli.common import compose_config
     from advseg.cli.tune import tune
 
     over = ["experiment=quickstart", f"n_trials={trials}", f"paths.output_dir={out}", f"pruner.name={pruner}",
             "pruner.n_startup_trials=2", "pruner.n_warmup_steps=1", "logger=null", "trainer.enable_progress_bar=false",
             *extra]
-    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        cfg = compose("tune", overrides=over)
+    cfg = compose_config("tune", over)
     t0 = time.time()
     report = tune(cfg, task_overrides=over)
     return summarise(out, pruner, report, time.time() - t0)

@@ -1,7 +1,6 @@
 """Grad-CAM grids for UNet++ and DeepLabV3+, and an ablation suite end to end on tiny data."""
 
 import json
-from pathlib import Path
 
 import pytest
 import yaml

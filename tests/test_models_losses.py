@@ -4,7 +4,6 @@ import math
 
 import pytest
 import torch
-import torch.nn.functional as F
 
 from advseg.losses import (ContextualLoss, SegmentationLoss, cosine_contextual, cx_loss, discriminator_loss,
                            generator_adversarial_loss)

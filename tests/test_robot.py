@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 from advseg.robot import NeedleNotFound, ProbeCalibration, eq6, eq6_as_printed, fit_needle_3d, plane_errors, reposition
 from advseg.robot.trial import NoiseConfig, SearchConfig, TrialConfig, evaluate_trial, prepare_trial
 from advseg.sim import Renderer, SimConfig, misaligned_pose
-from advseg.transforms import ImageGrid, apply, compose, invert, make_transform, rot_z, translation
+from advseg.transforms import ImageGrid, apply, invert, make_transform, rot_z
 from conftest import compose_cfg
 
 ROOT = Path(__file__).resolve().parents[1]

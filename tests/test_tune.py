@@ -54,7 +54,6 @@ def test_study_completes_and_resumes(sim_dataset, tmp_path):
 
 def test_a_failing_trial_is_recorded_and_the_study_goes_on(sim_dataset, tmp_path, monkeypatch):
     original = AdvSegModule.training_step
-    calls = {"n": 0}
 
     def poisoned(self, batch, batch_idx):
         run = str(self.trainer.default_root_dir)

@@ -10,7 +10,7 @@ import yaml
 from omegaconf import DictConfig
 
 from ..report.table import write_report
-from .common import to_dict
+from .common import compose_config, strip_overrides
 
 ROOT = Path(__file__).resolve().parents[2]
 ABLATE_KEYS = ("suite", "report_dir", "task_name", "paths.output_dir", "only")
@@ -35,16 +35,6 @@ def slug(name: str) -> str:
     return re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
 
 
-def _compose(config: str, overrides: list[str]):
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    if GlobalHydra.instance().is_initialized():
-        return compose(config, overrides=overrides)
-    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        return compose(config, overrides=overrides)
-
-
 def _ensure_test_data(suite: dict, data_dir: Path) -> Path:
     from ..sim import SimConfig, simulate_dataset
 
@@ -65,8 +55,7 @@ def ablate(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
         from hydra.core.hydra_config import HydraConfig
 
         task_overrides = list(HydraConfig.get().overrides.task)
-    user = [o for o in task_overrides if not any(o.split("=", 1)[0].lstrip("+~") == k or
-                                                 o.split("=", 1)[0].lstrip("+~").startswith(k + ".") for k in ABLATE_KEYS)]
+    user = strip_overrides(task_overrides, ABLATE_KEYS)
     suite = load_suite(str(cfg.suite))
     out = Path(cfg.paths.output_dir)
     test_root = _ensure_test_data(suite, Path(cfg.paths.data_dir))
@@ -86,10 +75,10 @@ def ablate(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
             if not (run / "metrics.json").exists():  # not trained, or killed: train or resume
                 if last.exists():
                     over.append(f"ckpt_path={last}")
-                train(_compose("train", over), overrides=over)
+                train(compose_config("train", over), overrides=over)
             ev = [f"ckpt_path={run / 'checkpoints' / 'best.ckpt'}", f"data.root={test_root}",
                   f"paths.output_dir={run / 'eval'}", "n_overlays=0"]
-            evaluate(_compose("eval", ev))
+            evaluate(compose_config("eval", ev))
             done.append(str(run))
     report_dir = Path(cfg.get("report_dir") or out)
     names = [r["name"] for r in suite["runs"]]

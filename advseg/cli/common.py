@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any
+from pathlib import Path
+from typing import Any, Sequence
 
 from omegaconf import DictConfig, OmegaConf
+
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
 
 
 def to_dict(cfg: DictConfig | dict | None) -> dict[str, Any]:
@@ -14,6 +17,27 @@ def to_dict(cfg: DictConfig | dict | None) -> dict[str, Any]:
     if isinstance(cfg, DictConfig):
         return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
     return dict(cfg)
+
+
+def compose_config(name: str, overrides: list[str]) -> DictConfig:
+    """Compose a config with Hydra's compose API, inside a running Hydra app or outside one."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    if GlobalHydra.instance().is_initialized():
+        return compose(name, overrides=overrides)
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        return compose(name, overrides=overrides)
+
+
+def strip_overrides(task_overrides: Sequence[str], own_keys: Sequence[str]) -> list[str]:
+    """The command line minus a verb's own keys (and their sub-keys): the training overrides."""
+    out = []
+    for o in task_overrides:
+        key = o.lstrip("+~").split("=", 1)[0]
+        if not any(key == k or key.startswith(k + ".") for k in own_keys):
+            out.append(o)
+    return out
 
 
 def run_verb(target: str, cfg: DictConfig):

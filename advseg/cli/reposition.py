@@ -99,11 +99,10 @@ def run_reposition(cfg: DictConfig) -> dict:
     summary["config"] = {"noise": asdict(noise), "search": asdict(search), "trial": asdict(trial), "seed": seed,
                          "segmentation": "checkpoint" if segment else "ground-truth masks + noise"}
     keys = list(dict.fromkeys(k for r in rows for k in r))
-    for name in ("trials.csv",):
-        with (out / name).open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=keys, restval="")
-            w.writeheader()
-            w.writerows(rows)
+    with (out / "trials.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys, restval="")
+        w.writeheader()
+        w.writerows(rows)
     with (out / "table2.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["theta_deg", "dp_mm", "n_trials", "n_success", "e_p_mean", "e_p_std", "e_theta_mean", "e_theta_std"])

@@ -7,7 +7,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from ..tune.study import make_pruner, make_sampler, open_study, parse_space, run_worker, storage_for, write_report
-from .common import to_dict
+from .common import compose_config, strip_overrides, to_dict
 
 # Keys of tune.yaml that are not training overrides.
 TUNE_KEYS = ("n_trials", "study_name", "storage", "sampler", "pruner", "worker_id", "timeout_s", "create_only",
@@ -16,18 +16,10 @@ TUNE_KEYS = ("n_trials", "study_name", "storage", "sampler", "pruner", "worker_i
 
 def train_overrides(task_overrides: list[str]) -> list[str]:
     """The command line minus tune's own keys: what every trial's training config starts from."""
-    out = []
-    for o in task_overrides:
-        key = o.lstrip("+~").split("=", 1)[0]
-        if not any(key == k or key.startswith(k + ".") for k in TUNE_KEYS):
-            out.append(o)
-    return out
+    return strip_overrides(task_overrides, TUNE_KEYS)
 
 
 def tune(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
-    from hydra import compose
-    from hydra.core.global_hydra import GlobalHydra
-
     import optuna
 
     if task_overrides is None:
@@ -56,14 +48,7 @@ def tune(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
         run_dir = out / "trials" / f"trial_{trial.number:04d}"
         trial.set_user_attr("run_dir", str(run_dir))
         overrides = base + sampled + [f"paths.output_dir={run_dir}", f"monitor={monitor}"]
-        config_dir = str(Path(__file__).resolve().parents[2] / "configs")
-        if not GlobalHydra.instance().is_initialized():
-            from hydra import initialize_config_dir
-
-            with initialize_config_dir(config_dir=config_dir, version_base="1.3"):
-                tcfg = compose("train", overrides=overrides)
-        else:
-            tcfg = compose("train", overrides=overrides)
+        tcfg = compose_config("train", overrides)
         callbacks = [] if cfg.pruner.name in ("none", None) else [PyTorchLightningPruningCallback(trial, monitor)]
         return train(tcfg, overrides=overrides, extra_callbacks=callbacks)
 

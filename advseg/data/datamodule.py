@@ -157,9 +157,6 @@ class NeedleDataModule(pl.LightningDataModule):
         self.info: DatasetInfo | None = None
         self.datasets: dict[str, NeedleDataset] = {}
 
-    def prepare_data(self) -> None:
-        pass
-
     def setup(self, stage: str | None = None) -> None:
         if self.splits is not None:
             return

@@ -48,11 +48,16 @@ def eq6_as_printed(p1: np.ndarray, p2: np.ndarray) -> float:
     return math.degrees(math.atan2(np.linalg.norm(np.cross([1.0, 0.0, 0.0], v)), v[0]))
 
 
+def eq6_for_line(point: np.ndarray, direction: np.ndarray, T_base_probe: np.ndarray,
+                 half_span_mm: float = 10.0) -> tuple[float, float]:
+    """Eq. (6) for a needle line in {b}: two of its points projected into the probe frame."""
+    pts_b = np.stack([point - half_span_mm * direction, point + half_span_mm * direction])
+    return eq6(*apply(invert(T_base_probe), pts_b))
+
+
 def reposition(point: np.ndarray, direction: np.ndarray, T_base_probe: np.ndarray, half_span_mm: float = 10.0) -> Adjustment:
     """Adjustment that brings the needle line (in {b}) into the image plane of the probe."""
-    pts_b = np.stack([point - half_span_mm * direction, point + half_span_mm * direction])
-    p = apply(invert(T_base_probe), pts_b)
-    dp, dth = eq6(p[0], p[1])
+    dp, dth = eq6_for_line(point, direction, T_base_probe, half_span_mm)
     return Adjustment(dp, dth, compose(T_base_probe, translation(y=dp), rot_z(dth)))
 
 
@@ -63,5 +68,5 @@ def plane_errors(point: np.ndarray, direction: np.ndarray, T_base_probe: np.ndar
     the probe's centre line (x = 0), ``e_theta`` the angle of its projection on the x-y plane from
     the x axis; both zero when the needle lies in the image plane.
     """
-    dp, dth = eq6(*apply(invert(T_base_probe), np.stack([point - 10 * direction, point + 10 * direction])))
+    dp, dth = eq6_for_line(point, direction, T_base_probe)
     return abs(dp), abs(dth)

@@ -23,7 +23,7 @@ Noise sources (all from config, :class:`NoiseConfig`):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation

@@ -15,7 +15,7 @@ from scipy.ndimage import correlate1d
 
 from ..transforms import ImageGrid, apply, invert
 from .config import SimConfig
-from .scene import Fascia, Hypoechoic, Needle, Rod, Scene
+from .scene import Fascia, Hypoechoic, Needle, Scene
 
 FOUR_LN2 = 4.0 * np.log(2.0)
 LOG_RAYLEIGH_MEAN_DB = -2.51  # E[20 log10 |S|] for a unit-power complex Gaussian S
