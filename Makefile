@@ -9,17 +9,18 @@ export PYTHONHASHSEED := 0
 
 .PHONY: demo test test-slow bench install clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
 install: $(STAMP)
 
-# Simulate the quickstart data (when missing) and train AdvSeg-Net on it, both phases (~8 min on 2 cores).
+# Simulate the quickstart data (when missing), train AdvSeg-Net on it (both phases), evaluate the best
+# model on held-out simulated sweeps and print a summary (~9 min on 2 cores).
 demo: $(STAMP)
-	$(PY) scripts/train.py experiment=quickstart paths.output_dir=outputs/quickstart
+	$(PY) scripts/demo.py paths.output_dir=outputs/quickstart
 
 test: $(STAMP)
 	$(PY) -m pytest -q

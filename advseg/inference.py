@@ -10,6 +10,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from .checkpoint import load_state_into, load_training_checkpoint
 from .data.datamodule import normalise
 from .data.letterbox import Letterbox
 from .models import build_generator
@@ -36,17 +37,12 @@ class Segmenter:
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", threshold: float | None = None) -> "Segmenter":
         """Rebuild the generator and its pre-processing from an AdvSeg training checkpoint."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"ckpt_path: checkpoint '{path}' not found")
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-        hp = ckpt.get("hyper_parameters", {})
-        if "generator" not in hp:
-            raise ValueError(f"ckpt_path: '{path}' is not an AdvSeg training checkpoint (no generator hyperparameters)")
+        ckpt = load_training_checkpoint(path)
+        hp = ckpt["hyper_parameters"]
         gen_cfg = dict(hp["generator"], encoder_weights=None)  # the checkpoint holds the weights
         generator = build_generator(**gen_cfg)
         state = {k[len("generator."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("generator.")}
-        generator.load_state_dict(state)
+        load_state_into(generator, state, "ckpt_path", path)
         pre = hp.get("preprocess") or {}
         size = pre.get("image_size")
         lb = Letterbox(tuple(size) if size else None, int(pre.get("multiple", 32)))

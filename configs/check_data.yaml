@@ -7,6 +7,7 @@ defaults:
 task_name: check_data
 root: ???
 report: null   # optional path of a JSON report
+write_template: false  # write a dataset.json template into root (never over an existing one)
 
 hydra:
   run:

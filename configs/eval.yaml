@@ -21,5 +21,6 @@ continuity_threshold: 0.7
 hydra:
   run:
     dir: ${paths.output_dir}
+  output_subdir: null   # the run folder keeps its own config.yaml; nothing of Hydra's is written into it
   job:
     chdir: false

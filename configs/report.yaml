@@ -12,5 +12,6 @@ order: null
 hydra:
   run:
     dir: ${paths.output_dir}
+  output_subdir: null   # the run folder keeps its own config.yaml; nothing of Hydra's is written into it
   job:
     chdir: false

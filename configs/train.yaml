@@ -9,6 +9,9 @@ defaults:
   - discriminator: dcgan
   - loss: dice_cl_adv
   - trainer: default
+  - scheduler: step        # step | cosine | onecycle | plateau | constant (per phase)
+  - callbacks: default     # extra callbacks: callbacks=[early_stopping,lr_monitor,rich_progress_bar]
+  - logger: tensorboard    # tensorboard | csv | mlflow | none
   - experiment: null
   - debug: null
   - override hydra/job_logging: stdout
@@ -18,7 +21,6 @@ run_name: ${generator.arch}
 seed: 42
 ckpt_path: null     # resume a killed run from its checkpoints/last.ckpt
 init_ckpt: null     # weights from another run (e.g. phase 2 from a phase-1 checkpoint)
-logger: tensorboard # tensorboard | null
 monitor: val/iou
 monitor_mode: max
 
@@ -28,10 +30,10 @@ phases:
   g_steps: 1               # generator updates per batch in phase 2
   d_steps: 1               # discriminator updates per batch in phase 2
 
-optim:                     # Adam; StepLR per epoch of its phase when step_size > 0
-  supervised: {lr: 1.0e-4, betas: [0.5, 0.999], weight_decay: 0.0, step_size: 0, gamma: 0.5}
-  generator: {lr: 5.0e-5, betas: [0.5, 0.999], weight_decay: 0.0, step_size: 8, gamma: 0.5}
-  discriminator: {lr: 1.0e-5, betas: [0.5, 0.999], weight_decay: 0.0, step_size: 8, gamma: 0.5}
+optim:                     # any torch.optim class per phase: optim.supervised._target_=torch.optim.AdamW
+  supervised: {_target_: torch.optim.Adam, lr: 1.0e-4, betas: [0.5, 0.999], weight_decay: 0.0}
+  generator: {_target_: torch.optim.Adam, lr: 5.0e-5, betas: [0.5, 0.999], weight_decay: 0.0}
+  discriminator: {_target_: torch.optim.Adam, lr: 1.0e-5, betas: [0.5, 0.999], weight_decay: 0.0}
   grad_clip: 0.0           # gradient-norm clipping inside the manual steps (0 = off)
 
 val:
@@ -41,5 +43,6 @@ val:
 hydra:
   run:
     dir: ${paths.output_dir}
+  output_subdir: null   # the run folder keeps its own config.yaml; nothing of Hydra's is written into it
   job:
     chdir: false

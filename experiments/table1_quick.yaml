@@ -21,8 +21,8 @@ common:
   - optim.supervised.lr=1e-3
   - optim.generator.lr=2e-4
   - optim.discriminator.lr=1e-4
-  - optim.generator.step_size=2
-  - optim.discriminator.step_size=2
+  - scheduler.generator.step_size=2
+  - scheduler.discriminator.step_size=2
   - trainer.enable_progress_bar=false
 runs:
   - {name: U-Net w CE, experiment: unet_ce}

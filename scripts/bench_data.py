@@ -27,7 +27,14 @@ from advseg.data.augment import build_augmentation  # noqa: E402
 from advseg.data.datamodule import NeedleDataset  # noqa: E402
 from advseg.data.format import IMAGE_DIR, MASK_DIR, list_stems, read_png  # noqa: E402
 from advseg.data.letterbox import Letterbox  # noqa: E402
-from advseg.sim import Renderer, SimConfig, plan_insertion, plan_transverse, render_sweep, simulate_dataset  # noqa: E402
+from advseg.sim import (  # noqa: E402
+    Renderer,
+    SimConfig,
+    plan_insertion,
+    plan_transverse,
+    render_sweep,
+    simulate_dataset,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 

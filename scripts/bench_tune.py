@@ -22,11 +22,11 @@ sys.path.insert(0, str(ROOT))
 
 
 def run(out: Path, trials: int, pruner: str, extra: list[str]) -> dict:
-    from advseg.cli.common import compose_config
     from advseg.cli.tune import tune
+    from advseg.config import compose_config
 
     over = ["experiment=quickstart", f"n_trials={trials}", f"paths.output_dir={out}", f"pruner.name={pruner}",
-            "pruner.n_startup_trials=2", "pruner.n_warmup_steps=1", "logger=null", "trainer.enable_progress_bar=false",
+            "pruner.n_startup_trials=2", "pruner.n_warmup_steps=1", "logger=none", "trainer.enable_progress_bar=false",
             *extra]
     cfg = compose_config("tune", over)
     t0 = time.time()

@@ -1,15 +1,6 @@
 """Simulate a B-mode needle dataset: python scripts/simulate.py out=DIR n_sweeps=N ..."""
 
-import hydra
-from omegaconf import DictConfig
-
-
-@hydra.main(config_path="../configs", config_name="simulate", version_base="1.3")
-def main(cfg: DictConfig):
-    from advseg.cli.common import run_verb
-
-    return run_verb("advseg.cli.simulate:simulate", cfg)
-
+from advseg.cli.entry import main
 
 if __name__ == "__main__":
-    main()
+    main("simulate", "advseg.cli.simulate:simulate")

@@ -22,6 +22,9 @@ def sim_dataset(tmp_path_factory):
 def compose_cfg(config_name: str, overrides: list[str]):
     from hydra import compose, initialize_config_dir
 
+    from advseg.cli.entry import register_schemas
+
+    register_schemas()
     with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
         return compose(config_name, overrides=overrides)
 

@@ -140,9 +140,3 @@ def test_bad_sim_parameter_is_named():
     with pytest.raises(KeyError, match="sim.needle.gage"):
         SimConfig.from_dict({"needle": {"gage": 18}})
 
-
-def test_sim_yaml_mirrors_dataclass_defaults():
-    import yaml
-
-    cfg = yaml.safe_load((ROOT / "configs" / "sim" / "default.yaml").read_text())
-    assert cfg == SimConfig().to_dict()

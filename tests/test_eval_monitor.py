@@ -7,10 +7,10 @@ import shutil
 import cv2
 import numpy as np
 import pytest
-
-from advseg.cli.eval import evaluate
-from advseg.cli.monitor import run_monitor
 from conftest import compose_cfg
+
+from advseg.cli.monitor import run_monitor
+from advseg.evaluation import evaluate
 
 KEYS = ("recall", "precision", "iou", "continuity", "tip_error_mm", "angle_error_deg", "center_error_mm", "time_ms",
         "pipeline_time_ms")

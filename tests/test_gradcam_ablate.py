@@ -4,11 +4,11 @@ import json
 
 import pytest
 import yaml
+from conftest import compose_cfg, tiny_train_overrides
 
 from advseg.cli.ablate import ablate
 from advseg.cli.gradcam import run_gradcam
 from advseg.training.run import train
-from conftest import compose_cfg, tiny_train_overrides
 
 
 @pytest.fixture(scope="module")

@@ -5,10 +5,22 @@ import math
 import pytest
 import torch
 
-from advseg.losses import (ContextualLoss, SegmentationLoss, cosine_contextual, cx_loss, discriminator_loss,
-                           generator_adversarial_loss)
+from advseg.losses import (
+    ContextualLoss,
+    SegmentationLoss,
+    cosine_contextual,
+    cx_loss,
+    discriminator_loss,
+    generator_adversarial_loss,
+)
 from advseg.losses.contextual import VGGFeatures, vgg19_layer_names
-from advseg.models import AttentionUnet, Discriminator, build_generator, check_input_size, input_multiple
+from advseg.models import (
+    AttentionUnet,
+    Discriminator,
+    build_generator,
+    check_input_size,
+    input_multiple,
+)
 from advseg.models.generators import AttentionGate
 
 ARCHS = ["unet", "attention_unet", "unetplusplus", "deeplabv3plus", "fpn"]

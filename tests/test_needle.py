@@ -1,11 +1,18 @@
-"""Needle determination, the paper's metrics and the monitor on analytic cases."""
+"""DetectedNeedle determination, the paper's metrics and the monitor on analytic cases."""
 
 import math
 
 import numpy as np
 import pytest
 
-from advseg.needle import MisalignmentMonitor, MonitorConfig, NeedleConfig, evaluate_frame, find_needle, summarise
+from advseg.needle import (
+    DetectionConfig,
+    MisalignmentMonitor,
+    MonitorConfig,
+    evaluate_frame,
+    find_needle,
+    summarise,
+)
 from advseg.needle.metrics import continuity
 
 
@@ -59,14 +66,14 @@ def test_vertical_needle_and_anisotropic_spacing():
 
 def test_tip_rules():
     m = band((200, 200), (150, 20), (40, 180), 1.0)  # rising to the right, entering nowhere near a border
-    deep = find_needle(m, cfg=NeedleConfig(tip_rule="deepest"))
+    deep = find_needle(m, cfg=DetectionConfig(tip_rule="deepest"))
     assert deep.tip[0] == pytest.approx(150, abs=1.5)
-    left = find_needle(m, cfg=NeedleConfig(tip_rule="entry_left"))
+    left = find_needle(m, cfg=DetectionConfig(tip_rule="entry_left"))
     assert left.tip[1] == pytest.approx(180, abs=1.5)
-    right = find_needle(m, cfg=NeedleConfig(tip_rule="entry_right"))
+    right = find_needle(m, cfg=DetectionConfig(tip_rule="entry_right"))
     assert right.tip[1] == pytest.approx(20, abs=1.5)
     with pytest.raises(ValueError, match="tip_rule"):
-        NeedleConfig(tip_rule="left")
+        DetectionConfig(tip_rule="left")
 
 
 def test_broken_needle_parts_join_and_outliers_drop():

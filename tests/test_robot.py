@@ -7,14 +7,27 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+from conftest import compose_cfg
 from scipy.spatial.transform import Rotation
 
-from advseg.robot import NeedleNotFound, ProbeCalibration, eq6, eq6_as_printed, fit_needle_3d, plane_errors, reposition
-from advseg.robot.trial import NoiseConfig, SearchConfig, TrialConfig, evaluate_trial, prepare_trial
+from advseg.robot import (
+    NeedleNotFound,
+    ProbeCalibration,
+    eq6,
+    eq6_as_printed,
+    fit_needle_3d,
+    plane_errors,
+    reposition,
+)
+from advseg.robot.trial import (
+    NoiseConfig,
+    SearchConfig,
+    TrialConfig,
+    evaluate_trial,
+    prepare_trial,
+)
 from advseg.sim import Renderer, SimConfig, misaligned_pose
 from advseg.transforms import ImageGrid, apply, invert, make_transform, rot_z
-from conftest import compose_cfg
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -121,11 +134,6 @@ def test_reposition_cli_table_and_reproducibility(tmp_path):
     assert zero["e_p_mm"]["mean"] < 0.1 and zero["e_theta_deg"]["mean"] < 0.2
 
 
-def test_reposition_yaml_matches_noise_defaults():
-    cfg = yaml.safe_load((ROOT / "configs" / "reposition.yaml").read_text())
-    assert cfg["noise"] == asdict(NoiseConfig())
-    assert cfg["search"] == asdict(SearchConfig())
-    assert {k: (tuple(v) if isinstance(v, list) else v) for k, v in cfg["trial"].items()} == asdict(TrialConfig())
 
 
 def test_slice_thickness_study_shape():

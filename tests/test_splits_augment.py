@@ -1,10 +1,11 @@
 """Sweep-grouped splits, augmentation of image and mask together, letterbox round trips, datamodule."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
 import yaml
-from pathlib import Path
 
 from advseg.data.augment import build_augmentation
 from advseg.data.datamodule import NeedleDataModule

@@ -5,9 +5,8 @@ from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
-
 from conftest import compose_cfg, tiny_train_overrides
+from hydra import compose, initialize_config_dir
 
 from advseg.training.module import AdvSegModule, NonFiniteLossError
 from advseg.training.run import train
@@ -45,7 +44,7 @@ def test_both_phases_run_and_write_a_complete_run_folder(sim_dataset, tmp_path):
 
 def test_resume_mid_phase_two_matches_uninterrupted_run(sim_dataset, tmp_path):
     common = ("phases.supervised_epochs=1", "phases.adversarial_epochs=2", "trainer.limit_train_batches=2",
-              "trainer.limit_val_batches=2", "logger=null")
+              "trainer.limit_val_batches=2", "logger=none")
     full = tmp_path / "full"
     train(make_cfg(full, sim_dataset, *common))
     cut = tmp_path / "cut"

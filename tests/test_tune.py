@@ -11,10 +11,10 @@ from pathlib import Path
 
 import optuna
 import pytest
+from conftest import ROOT, compose_cfg, tiny_train_overrides
 
 from advseg.cli.tune import train_overrides, tune
 from advseg.training.module import AdvSegModule
-from conftest import ROOT, compose_cfg, tiny_train_overrides
 
 
 def tune_overrides(out, data_root, *extra):

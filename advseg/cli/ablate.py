@@ -9,8 +9,9 @@ from pathlib import Path
 import yaml
 from omegaconf import DictConfig
 
+from ..config import compose_config, strip_overrides
+from ..jsonio import write_json
 from ..report.table import write_report
-from .common import compose_config, strip_overrides
 
 ROOT = Path(__file__).resolve().parents[2]
 ABLATE_KEYS = ("suite", "report_dir", "task_name", "paths.output_dir", "only")
@@ -48,7 +49,7 @@ def _ensure_test_data(suite: dict, data_dir: Path) -> Path:
 
 
 def ablate(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
-    from ..cli.eval import evaluate
+    from ..evaluation import evaluate
     from ..training.run import train
 
     if task_overrides is None:
@@ -91,7 +92,7 @@ def ablate(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
                 "runs_trained_or_evaluated": len(done), "runs_skipped": len(skipped),
                 "run_commits": {p.name: json.loads((p / "meta.json").read_text()).get("git_commit")
                                 for p in sorted((out / "runs").glob("*")) if (p / "meta.json").exists()}}
-    (report_dir / "settings.json").write_text(json.dumps(settings, indent=2))
+    write_json(report_dir / "settings.json", settings)
     print(tables["md"])
     return {"done": done, "skipped": skipped, "tables": tables}
 

@@ -8,16 +8,17 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import torch
 from omegaconf import DictConfig
 
-from ..data.format import IMAGE_DIR, MASK_DIR, list_stems, read_png
+from ..checkpoint import load_training_checkpoint
+from ..data.format import IMAGE_DIR, MASK_DIR, frame_file, list_stems, read_png
 from ..explain.gradcam import default_target_layer, gradcam_frame, overlay
 from ..inference import Segmenter
+from ..jsonio import write_json
 
 
 def _label(ckpt: Path) -> str:
-    hp = torch.load(ckpt, map_location="cpu", weights_only=False).get("hyper_parameters", {})
+    hp = load_training_checkpoint(ckpt, "ckpts").get("hyper_parameters", {})
     arch = hp.get("generator", {}).get("arch", "?")
     return f"{ckpt.parent.parent.name}/{ckpt.stem} ({arch})"
 
@@ -45,7 +46,7 @@ def run_gradcam(cfg: DictConfig) -> dict:
         layer = cfg.get("target_layer") or default_target_layer(seg.generator)
         cells = []
         for fid in ids:
-            image = read_png(root / IMAGE_DIR / f"{fid}.png")
+            image = read_png(frame_file(root / IMAGE_DIR, fid))
             gt = read_png(masks[fid]) > 0
             res = gradcam_frame(seg, image, gt, layer)
             text = f"{fid}\nin needle {res.mass_in_needle:.2f}" if res.has_prediction else f"{fid}\nno needle predicted"
@@ -68,6 +69,6 @@ def run_gradcam(cfg: DictConfig) -> dict:
         v = [s["mass_in_needle"] for s in scores if s["label"] == label and s["has_prediction"]]
         summary["per_checkpoint"][label] = {"mean_mass_in_needle": float(np.mean(v)) if v else float("nan"),
                                             "n_frames_with_prediction": len(v)}
-    (out / "scores.json").write_text(json.dumps(summary, indent=2))
+    write_json(out / "scores.json", summary)
     print(json.dumps(summary, indent=2))
     return summary

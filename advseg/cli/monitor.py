@@ -9,11 +9,12 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig
 
+from ..config import to_dict
 from ..data.format import IMAGE_DIR, MASK_DIR, list_stems, parse_info, read_png
-from ..needle import MisalignmentMonitor, MonitorConfig, NeedleConfig
+from ..jsonio import write_json
+from ..needle import DetectionConfig, MisalignmentMonitor, MonitorConfig
 from ..sim import Renderer, SimConfig
 from ..sim.sweeps import plan_misalignment_event, render_sweep
-from .common import to_dict
 
 
 def _frames_from_sim(cfg: DictConfig):
@@ -52,7 +53,7 @@ def run_monitor(cfg: DictConfig) -> dict:
     rows = []
     for spacing, image, mask, info in frames:
         if mon is None:
-            mon = MisalignmentMonitor(MonitorConfig(**to_dict(cfg.misalignment)), NeedleConfig(**to_dict(cfg.needle)), spacing)
+            mon = MisalignmentMonitor(MonitorConfig(**to_dict(cfg.misalignment)), DetectionConfig(**to_dict(cfg.needle)), spacing)
         if segmenter is not None:
             mask = segmenter.predict(image).mask
         elif mask is None:
@@ -75,7 +76,7 @@ def run_monitor(cfg: DictConfig) -> dict:
         summary.update(onset_frame=onset, detection_delay_frames=(after[0] - onset) if after else None,
                        detected=bool(after), false_alarms=sum(1 for f in flags if f < onset),
                        scenario=to_dict(cfg.scenario))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_json(out / "summary.json", summary)
     _plot(rows, summary, out / "monitor.png")
     print(json.dumps(summary, indent=2))
     return summary

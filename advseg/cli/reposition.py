@@ -3,23 +3,23 @@
 from __future__ import annotations
 
 import csv
-import json
-import math
 from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
 from omegaconf import DictConfig
 
-from ..robot.trial import NoiseConfig, SearchConfig, TrialConfig, evaluate_trial, prepare_trial
+from ..config import to_dict
+from ..jsonio import write_json
+from ..robot.trial import (
+    NoiseConfig,
+    SearchConfig,
+    TrialConfig,
+    evaluate_trial,
+    prepare_trial,
+)
 from ..sim import Renderer, SimConfig
-from .common import to_dict
-
-
-def _stats(v) -> dict:
-    a = np.array([x for x in v if np.isfinite(x)], dtype=float)
-    return {"mean": float(a.mean()) if a.size else math.nan, "std": float(a.std()) if a.size else math.nan,
-            "n": int(a.size)}
+from ..stats import mean_std
 
 
 def summarise_trials(rows: list[dict]) -> dict:
@@ -28,10 +28,10 @@ def summarise_trials(rows: list[dict]) -> dict:
         sub = [r for r in rows if (r["theta_deg"], r["dp_mm"]) == key]
         cells[f"theta{key[0]:g}_dp{key[1]:g}"] = {
             "theta_deg": key[0], "dp_mm": key[1], "n_trials": len(sub), "n_success": sum(r["success"] for r in sub),
-            "e_p_mm": _stats(r["e_p_mm"] for r in sub), "e_theta_deg": _stats(r["e_theta_deg"] for r in sub)}
+            "e_p_mm": mean_std(r["e_p_mm"] for r in sub), "e_theta_deg": mean_std(r["e_theta_deg"] for r in sub)}
     return {"n_trials": len(rows), "n_success": int(sum(r["success"] for r in rows)),
             "n_detected_by_monitor": int(sum(r["monitor_flagged"] for r in rows)),
-            "e_p_mm": _stats(r["e_p_mm"] for r in rows), "e_theta_deg": _stats(r["e_theta_deg"] for r in rows),
+            "e_p_mm": mean_std(r["e_p_mm"] for r in rows), "e_theta_deg": mean_std(r["e_theta_deg"] for r in rows),
             "cells": cells}
 
 
@@ -113,7 +113,7 @@ def run_reposition(cfg: DictConfig) -> dict:
     _plot(rows, out / "errors.png")
     if cfg.sensitivity.enabled:
         summary["sensitivity"] = sensitivity(prepared, noise, search, trial, renderer, list(cfg.sensitivity.scales), out)
-    (out / "results.json").write_text(json.dumps(summary, indent=2))
+    write_json(out / "results.json", summary)
     print((out / "table2.md").read_text())
     return summary
 

@@ -7,9 +7,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
+from ..config import to_dict
 from ..data.check import check_dataset
 from ..sim import SimConfig, simulate_dataset
-from .common import to_dict
 
 log = logging.getLogger(__name__)
 

@@ -6,8 +6,17 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from ..tune.study import make_pruner, make_sampler, open_study, parse_space, run_worker, storage_for, write_report
-from .common import compose_config, strip_overrides, to_dict
+from ..config import check_number, compose_config, strip_overrides, to_dict
+from .entry import BadInput
+from ..tune.study import (
+    make_pruner,
+    make_sampler,
+    open_study,
+    parse_space,
+    run_worker,
+    storage_for,
+    write_report,
+)
 
 # Keys of tune.yaml that are not training overrides.
 TUNE_KEYS = ("n_trials", "study_name", "storage", "sampler", "pruner", "worker_id", "timeout_s", "create_only",
@@ -26,6 +35,9 @@ def tune(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
         from hydra.core.hydra_config import HydraConfig
 
         task_overrides = list(HydraConfig.get().overrides.task)
+    check_number("n_trials", cfg.n_trials, low=1, integer=True)
+    check_number("worker_id", cfg.worker_id, low=0, integer=True)
+    check_number("timeout_s", cfg.get("timeout_s"), low=0.0, low_open=True, optional=True)
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     hs = to_dict(cfg.hparams_search)
@@ -56,4 +68,9 @@ def tune(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
     report = write_report(study, out, space)
     report["ran_by_this_worker"] = ran
     print(f"study '{study.study_name}': {report['n_trials']} trials {report['states']}; best {report.get('best')}")
+    if report["n_trials"] and not report["states"].get("COMPLETE") and not report["states"].get("PRUNED"):
+        failed = [t for t in study.get_trials(deepcopy=False) if t.user_attrs.get("fail_reason")]
+        first = failed[0].user_attrs["fail_reason"] if failed else "unknown"
+        raise BadInput(f"study '{study.study_name}': all {report['n_trials']} trials failed (first: {first}); "
+                       f"see {out / 'trials.csv'}")
     return report

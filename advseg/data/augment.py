@@ -15,6 +15,7 @@ os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 
 import albumentations as A  # noqa: E402
 
+
 def build_augmentation(spec: Sequence[dict[str, Any]] | None, seed: int | None = 0) -> A.Compose | None:
     """Build a Compose from a list of transform specs; unknown names or parameters name the entry."""
     if not spec:

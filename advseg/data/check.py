@@ -11,8 +11,8 @@ import numpy as np
 from .format import (
     IMAGE_DIR,
     INFO_FILE,
-    MASK_DIR,
     MANIFEST_FILE,
+    MASK_DIR,
     DatasetError,
     DatasetInfo,
     list_stems,

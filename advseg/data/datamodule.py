@@ -12,7 +12,15 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from .augment import build_augmentation
 from .check import check_dataset
-from .format import IMAGE_DIR, MASK_DIR, DatasetInfo, list_stems, read_png, to_unit_float
+from .format import (
+    IMAGE_DIR,
+    MASK_DIR,
+    DatasetInfo,
+    frame_file,
+    list_stems,
+    read_png,
+    to_unit_float,
+)
 from .letterbox import Letterbox
 from .splits import load_splits, make_splits, save_splits, sweep_of
 
@@ -100,8 +108,8 @@ class NeedleDataset(Dataset):
     def load(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Native-resolution normalised image and boolean mask."""
         fid = self.ids[i]
-        img = normalise(read_png(self.root / IMAGE_DIR / f"{fid}.png"), self.normalisation)
-        mask = read_png(self.root / MASK_DIR / f"{fid}.png") > 0
+        img = normalise(read_png(frame_file(self.root / IMAGE_DIR, fid)), self.normalisation)
+        mask = read_png(frame_file(self.root / MASK_DIR, fid)) > 0
         return img, mask
 
     def __getitem__(self, key: int) -> dict[str, Any]:
@@ -189,14 +197,42 @@ class NeedleDataModule(pl.LightningDataModule):
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         ds = self.datasets[split]
+        sampler = EpochSampler(len(ds), self.seed, shuffle)
+        # A last training batch of one breaks BatchNorm in training mode (e.g. DeepLabV3+'s pooling branch).
+        drop_last = split == "train" and len(sampler) > 1 and len(sampler) % self.batch_size == 1
         return DataLoader(
             ds,
             batch_size=self.batch_size,
-            sampler=EpochSampler(len(ds), self.seed, shuffle),
+            sampler=sampler,
             num_workers=self.num_workers,
             persistent_workers=self.num_workers > 0,
-            drop_last=False,
+            drop_last=drop_last,
         )
+
+    def check_resize(self, max_frames: int = 64, max_lost: float = 0.2) -> float:
+        """Share of sampled training masks that the resize to ``image_size`` empties: warn, refuse past ``max_lost``."""
+        ds = self.datasets.get("train")
+        if ds is None or not len(ds):
+            return 0.0
+        idx = np.unique(np.linspace(0, len(ds) - 1, min(max_frames, len(ds))).astype(int))
+        had = lost = 0
+        for i in idx:
+            _, mask = ds.load(int(i))
+            if mask.any():
+                had += 1
+                p = self.letterbox.params(mask.shape)
+                lost += not (self.letterbox.resize(mask.astype(np.float32), p) >= 0.5).any()
+        share = lost / had if had else 0.0
+        if share > max_lost:
+            raise ValueError(f"data.image_size={list(self.letterbox.size) if self.letterbox.size else None}: the resize "
+                             f"removes the whole needle mask in {lost} of {had} sampled training frames of {self.root}; "
+                             f"use a larger image_size")
+        if lost:
+            import warnings
+
+            warnings.warn(f"data.image_size: the resize removes the needle mask in {lost} of {had} sampled training "
+                          f"frames of {self.root}", stacklevel=2)
+        return share
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)

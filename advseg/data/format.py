@@ -12,7 +12,9 @@ Images and masks are paired by file stem, never by listing order.
 from __future__ import annotations
 
 import csv
+import glob
 import json
+import math
 import os
 import shutil
 import uuid
@@ -58,18 +60,71 @@ def parse_info(path: Path) -> DatasetInfo:
     if not isinstance(raw, dict):
         raise DatasetError(path.parent, [f"{path}: top level must be an object"])
     sp = raw.get("pixel_spacing_mm")
-    ok = isinstance(sp, list) and len(sp) == 2 and all(isinstance(v, (int, float)) and v > 0 for v in sp)
+    ok = isinstance(sp, list) and len(sp) == 2 and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in sp)
     if not ok:
-        raise DatasetError(path.parent, [f"{path}: field 'pixel_spacing_mm' must be [row_mm, col_mm] > 0, got {sp!r}"])
+        raise DatasetError(path.parent, [f"{path}: field 'pixel_spacing_mm' must be [row_mm, col_mm], finite and > 0, "
+                                         f"got {sp!r}"])
     extra = {k: v for k, v in raw.items() if k not in ("pixel_spacing_mm", "name", "description")}
     return DatasetInfo((float(sp[0]), float(sp[1])), str(raw.get("name", "")), str(raw.get("description", "")), extra)
+
+
+def is_frame_file(p: Path) -> bool:
+    """The one rule for frame files, shared by the checker and every loader: a ``.png`` suffix in any case."""
+    return p.suffix.lower() in EXTENSIONS and p.is_file()
 
 
 def list_stems(folder: Path) -> dict[str, Path]:
     """Map file stem -> path for the image files of a folder."""
     if not folder.is_dir():
         return {}
-    return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in EXTENSIONS and p.is_file()}
+    return {p.stem: p for p in sorted(folder.iterdir()) if is_frame_file(p)}
+
+
+def frame_file(folder: Path, stem: str) -> Path:
+    """The frame file of ``stem`` in ``folder`` (``<stem>.png`` or another case of the suffix)."""
+    p = Path(folder) / f"{stem}.png"
+    if p.is_file():
+        return p
+    for q in sorted(Path(folder).glob(f"{glob.escape(stem)}.*")):
+        if is_frame_file(q):
+            return q
+    return p
+
+
+TEMPLATE_INFO = {"name": "", "description": "", "pixel_spacing_mm": [0.0, 0.0]}
+
+
+def require_dataset(root: Path, key: str = "data.root") -> Path:
+    """A folder the user named as real data must exist and hold ``dataset.json`` (nothing is simulated into it)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise DatasetError(root, [f"{key}={root}: no such folder (for the built-in simulated data use data=sim)"])
+    if not (root / INFO_FILE).is_file():
+        hint = (f"write a template with `python scripts/check_data.py root={root} write_template=true`, then set its "
+                f"pixel_spacing_mm" if (root / IMAGE_DIR).is_dir() else
+                f"expected {IMAGE_DIR}/, {MASK_DIR}/ and {INFO_FILE} (see the README's dataset format)")
+        raise DatasetError(root, [f"{key}={root}: no {INFO_FILE}; {hint}"])
+    return root
+
+
+def write_template(root: Path) -> Path:
+    """Write a ``dataset.json`` template into a folder that has none; an existing file is never touched."""
+    path = Path(root) / INFO_FILE
+    if path.exists():
+        raise FileExistsError(f"{path}: already exists; it is left as it is")
+    if not Path(root).is_dir():
+        raise FileNotFoundError(f"root={root}: no such folder")
+    path.write_text(json.dumps(TEMPLATE_INFO, indent=2) + "\n")
+    return path
+
+
+def clean_staging(out: Path) -> list[Path]:
+    """Remove staging folders left by a killed writer (``.staging-*`` / ``.replaced-*``)."""
+    stale = [p for pat in (".staging-*", ".replaced-*") for p in Path(out).glob(pat) if p.is_dir()]
+    for p in stale:
+        shutil.rmtree(p, ignore_errors=True)
+    return stale
 
 
 def read_png(path: Path) -> np.ndarray:
@@ -113,6 +168,7 @@ def write_dataset(out: Path, frames: Iterable[tuple[str, object]], info: dict, o
     if existing and not overwrite:
         raise FileExistsError(f"{out} already holds a dataset ({', '.join(existing)}); pass overwrite=true to replace it")
     out.mkdir(parents=True, exist_ok=True)
+    clean_staging(out)
     stage = out / f".staging-{uuid.uuid4().hex[:8]}"
     (stage / IMAGE_DIR).mkdir(parents=True)
     (stage / MASK_DIR).mkdir()

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .format import list_stems, read_manifest, IMAGE_DIR
+from .format import IMAGE_DIR, list_stems, read_manifest
 
 SPLIT_NAMES = ("train", "val", "test")
 

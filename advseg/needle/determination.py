@@ -18,12 +18,16 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..config import config_node
+from ..geometry import fit_line, orientation_diff_deg
+
 TIP_RULES = ("far_from_entry", "deepest", "entry_left", "entry_right")
 
 
-@dataclass(frozen=True)
-class NeedleConfig:
-    """Post-processing settings (``configs/needle/default.yaml``)."""
+@config_node("needle")
+@dataclass
+class DetectionConfig:
+    """Post-processing settings: the structured config ``needle=default``."""
 
     slope_tol_deg: float = 10.0  # theta_slo^th: a part joins when its direction is within this of the axis
     min_area_px: int = 8  # parts smaller than this (pixels) are noise
@@ -36,7 +40,7 @@ class NeedleConfig:
 
 
 @dataclass(frozen=True)
-class Needle:
+class DetectedNeedle:
     """A fitted needle. Points are (row, col) in pixels; lengths and distances in mm."""
 
     tip: tuple[float, float]
@@ -49,26 +53,9 @@ class Needle:
     n_parts: int
 
 
-def _tls(pts_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Total-least-squares line: centroid and unit direction (first principal axis)."""
-    c = pts_mm.mean(axis=0)
-    if len(pts_mm) < 2:
-        return c, np.array([1.0, 0.0])
-    cov = np.cov((pts_mm - c).T)
-    w, v = np.linalg.eigh(cov)
-    d = v[:, np.argmax(w)]
-    return c, d / np.linalg.norm(d)
-
-
-def _angle_diff(a: float, b: float) -> float:
-    """Smallest difference between two line orientations (degrees, modulo 180)."""
-    d = abs(a - b) % 180.0
-    return min(d, 180.0 - d)
-
-
-def find_needle(mask: np.ndarray, spacing: tuple[float, float] = (1.0, 1.0), cfg: NeedleConfig | None = None) -> Needle | None:
+def find_needle(mask: np.ndarray, spacing: tuple[float, float] = (1.0, 1.0), cfg: DetectionConfig | None = None) -> DetectedNeedle | None:
     """Fit the needle in a boolean mask; ``None`` when there is no needle (empty or only noise)."""
-    cfg = cfg or NeedleConfig()
+    cfg = cfg or DetectionConfig()
     m = np.ascontiguousarray(mask, dtype=np.uint8)
     if m.ndim != 2:
         raise ValueError(f"mask must be 2-D, got shape {mask.shape}")
@@ -96,25 +83,25 @@ def find_needle(mask: np.ndarray, spacing: tuple[float, float] = (1.0, 1.0), cfg
     while changed and rest:
         changed = False
         pts = np.concatenate([p["pts"] for p in kept])
-        c, d = _tls(pts)
+        c, d = fit_line(pts)
         axis = np.degrees(np.arctan2(d[1], d[0])) % 180.0
         still = []
         for p in rest:
             v = p["centroid"] - c
-            if np.hypot(*v) < 1e-9 or _angle_diff(np.degrees(np.arctan2(v[1], v[0])) % 180.0, axis) <= cfg.slope_tol_deg:
+            if np.hypot(*v) < 1e-9 or orientation_diff_deg(np.degrees(np.arctan2(v[1], v[0])) % 180.0, axis) <= cfg.slope_tol_deg:
                 kept.append(p)
                 changed = True
             else:
                 still.append(p)
         rest = still
     pts = np.concatenate([p["pts"] for p in kept])
-    c, d = _tls(pts)
+    c, d = fit_line(pts)
     t = (pts - c) @ d
     ends = [c + t.min() * d, c + t.max() * d]  # (x_mm, z_mm)
     tip_i = _tip_index(ends, m.shape, spacing, cfg)
     tip, tail = ends[tip_i], ends[1 - tip_i]
     u = (tip - tail) / max(np.linalg.norm(tip - tail), 1e-12)
-    return Needle(
+    return DetectedNeedle(
         tip=(float(tip[1] / sy), float(tip[0] / sx)),
         tail=(float(tail[1] / sy), float(tail[0] / sx)),
         centroid=(float(c[1] / sy), float(c[0] / sx)),
@@ -126,7 +113,7 @@ def find_needle(mask: np.ndarray, spacing: tuple[float, float] = (1.0, 1.0), cfg
     )
 
 
-def _tip_index(ends: list[np.ndarray], shape: tuple[int, int], spacing: tuple[float, float], cfg: NeedleConfig) -> int:
+def _tip_index(ends: list[np.ndarray], shape: tuple[int, int], spacing: tuple[float, float], cfg: DetectionConfig) -> int:
     """Index (0 or 1) of the end that is the tip under ``cfg.tip_rule``.
 
     - ``deepest``: the deeper end (larger row);

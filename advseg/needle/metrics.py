@@ -18,8 +18,10 @@ import cv2
 import numpy as np
 import torch
 
+from ..geometry import orientation_diff_deg
 from ..metrics.pixel import per_image
-from .determination import Needle, NeedleConfig, find_needle
+from ..stats import mean_std
+from .determination import DetectedNeedle, DetectionConfig, find_needle
 
 T_CON = 0.7
 SUMMARY_KEYS = ("recall", "precision", "iou", "continuity", "tip_error_mm", "angle_error_deg", "center_error_mm",
@@ -52,7 +54,7 @@ def continuity(pred: np.ndarray, gt: np.ndarray, t_con: float = T_CON) -> float:
     return float((filled >= t_con).sum() / n_long)
 
 
-def _line_distance_mm(needle: Needle, point_rc: tuple[float, float], spacing: tuple[float, float]) -> float:
+def _line_distance_mm(needle: DetectedNeedle, point_rc: tuple[float, float], spacing: tuple[float, float]) -> float:
     """Perpendicular distance (mm) from a pixel point to the needle's infinite line."""
     sy, sx = spacing
     px = np.array([point_rc[1] * sx, point_rc[0] * sy])
@@ -67,20 +69,15 @@ def point_distance_mm(a_rc, b_rc, spacing) -> float:
     return float(math.hypot((a_rc[0] - b_rc[0]) * sy, (a_rc[1] - b_rc[1]) * sx))
 
 
-def angle_error_deg(a: float, b: float) -> float:
-    d = abs(a - b) % 180.0
-    return float(min(d, 180.0 - d))
-
-
 @dataclass
 class FrameResult:
     metrics: dict[str, float]
-    pred_needle: Needle | None
-    gt_needle: Needle | None
+    pred_needle: DetectedNeedle | None
+    gt_needle: DetectedNeedle | None
 
 
-def evaluate_frame(pred: np.ndarray, gt: np.ndarray, spacing: tuple[float, float], cfg: NeedleConfig | None = None,
-                   t_con: float = T_CON, pred_needle: Needle | None = None) -> FrameResult:
+def evaluate_frame(pred: np.ndarray, gt: np.ndarray, spacing: tuple[float, float], cfg: DetectionConfig | None = None,
+                   t_con: float = T_CON, pred_needle: DetectedNeedle | None = None) -> FrameResult:
     """All metrics of one frame (boolean native-resolution masks)."""
     pred, gt = np.asarray(pred, bool), np.asarray(gt, bool)
     if pred.shape != gt.shape:
@@ -99,7 +96,7 @@ def evaluate_frame(pred: np.ndarray, gt: np.ndarray, spacing: tuple[float, float
     if has_gt and gt_n is not None and pr_n is not None:
         centre = ((gt.shape[0] - 1) / 2, (gt.shape[1] - 1) / 2)
         m.update(tip_error_mm=point_distance_mm(pr_n.tip, gt_n.tip, spacing),
-                 angle_error_deg=angle_error_deg(pr_n.angle_deg, gt_n.angle_deg),
+                 angle_error_deg=orientation_diff_deg(pr_n.angle_deg, gt_n.angle_deg),
                  center_error_mm=abs(_line_distance_mm(pr_n, centre, spacing) - _line_distance_mm(gt_n, centre, spacing)),
                  pred_length_mm=pr_n.length_mm, gt_length_mm=gt_n.length_mm)
     else:
@@ -114,10 +111,7 @@ def summarise(rows: list[dict[str, float]]) -> dict[str, object]:
     """``mean``/``std``/``median``/``n`` of each metric over the frames where it is defined, plus counts."""
     out: dict[str, object] = {}
     for k in SUMMARY_KEYS:
-        v = np.array([r.get(k, math.nan) for r in rows], dtype=float)
-        v = v[np.isfinite(v)]
-        out[k] = {"mean": float(v.mean()) if v.size else math.nan, "std": float(v.std()) if v.size else math.nan,
-                  "median": float(np.median(v)) if v.size else math.nan, "n": int(v.size)}
+        out[k] = mean_std((r.get(k, math.nan) for r in rows), median=True)
     with_needle = [r for r in rows if r.get("has_needle")]
     out["n_frames"] = len(rows)
     out["n_frames_with_needle"] = len(with_needle)

@@ -17,11 +17,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .determination import Needle, NeedleConfig, find_needle
+from ..config import config_node
+from .determination import DetectedNeedle, DetectionConfig, find_needle
 
 
-@dataclass(frozen=True)
+@config_node("misalignment")
+@dataclass
 class MonitorConfig:
+    """Monitor settings: the structured config ``misalignment=default`` (the paper: N_ring = 25, T_mis = 40 %)."""
+
     n_ring: int = 25
     t_mis: float = 0.4
     min_history: int = 5  # lengths needed before any flag
@@ -38,7 +42,7 @@ class MonitorConfig:
 @dataclass(frozen=True)
 class MonitorState:
     frame: int
-    needle: Needle | None
+    needle: DetectedNeedle | None
     length_mm: float
     reference_mm: float  # mean of the buffer before this frame (nan while it is too short)
     deviation: float  # (length - reference) / reference
@@ -48,16 +52,16 @@ class MonitorState:
 class MisalignmentMonitor:
     """Feed one mask (or an already fitted needle) per frame with :meth:`update`."""
 
-    def __init__(self, cfg: MonitorConfig | None = None, needle_cfg: NeedleConfig | None = None,
+    def __init__(self, cfg: MonitorConfig | None = None, needle_cfg: DetectionConfig | None = None,
                  spacing: tuple[float, float] = (1.0, 1.0)):
-        self.cfg, self.needle_cfg, self.spacing = cfg or MonitorConfig(), needle_cfg or NeedleConfig(), spacing
+        self.cfg, self.needle_cfg, self.spacing = cfg or MonitorConfig(), needle_cfg or DetectionConfig(), spacing
         self.reset()
 
     def reset(self) -> None:
         self.buffer: deque[float] = deque(maxlen=self.cfg.n_ring)
         self.frame = 0
 
-    def update(self, mask: np.ndarray | None = None, needle: Needle | None = None) -> MonitorState:
+    def update(self, mask: np.ndarray | None = None, needle: DetectedNeedle | None = None) -> MonitorState:
         if needle is None and mask is not None:
             needle = find_needle(mask, self.spacing, self.needle_cfg)
         length = needle.length_mm if needle is not None else 0.0

@@ -19,6 +19,8 @@ import numpy as np
 import yaml
 from scipy.stats import wilcoxon
 
+from ..stats import mean_std
+
 # (key in metrics.json, column title, LaTeX title, higher is better, format)
 COLUMNS = [
     ("recall", "Recall", "Recall", True, "{:.2f}"),
@@ -42,10 +44,8 @@ class Row:
     sweeps: dict[str, tuple[str, int]] = field(default_factory=dict)
 
     def stat(self, key: str) -> tuple[float, float, int]:
-        v = np.array([x for x in self.values.get(key, []) if np.isfinite(x)], dtype=float)
-        if not v.size:
-            return math.nan, math.nan, 0
-        return float(v.mean()), float(v.std()), int(v.size)
+        s = mean_std(self.values.get(key, []))
+        return s["mean"], s["std"], s["n"]
 
 
 def find_runs(root: Path) -> list[Path]:

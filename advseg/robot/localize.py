@@ -1,4 +1,4 @@
-"""Needle localisation from a transverse sweep: slice-thickness correction and a 3-D line fit.
+"""DetectedNeedle localisation from a transverse sweep: slice-thickness correction and a 3-D line fit.
 
 In transverse view the needle is a short line, not a point (the slice-thickness artifact); the
 centre of the segmented short line stands for the needle's crossing with the image plane (the
@@ -14,7 +14,8 @@ import numpy as np
 from skimage.measure import LineModelND, ransac
 from sklearn.cluster import DBSCAN
 
-from ..needle import NeedleConfig, find_needle
+from ..geometry import fit_line
+from ..needle import DetectionConfig, find_needle
 
 
 class NeedleNotFound(RuntimeError):
@@ -22,13 +23,13 @@ class NeedleNotFound(RuntimeError):
 
 
 def short_line_point(mask: np.ndarray, spacing: tuple[float, float], mode: str = "centre",
-                     cfg: NeedleConfig | None = None) -> tuple[float, float] | None:
+                     cfg: DetectionConfig | None = None) -> tuple[float, float] | None:
     """The (row, col) pixel that stands for the needle's crossing with the plane, or None.
 
     ``centre`` (the paper's correction) is the midpoint of the fitted short line; ``top`` is its
     shallowest end (no correction, for comparison).
     """
-    n = find_needle(mask, spacing, cfg or NeedleConfig(tip_rule="deepest"))
+    n = find_needle(mask, spacing, cfg or DetectionConfig(tip_rule="deepest"))
     if n is None:
         return None
     if mode == "centre":
@@ -54,13 +55,6 @@ class Line3D:
         return self.point + np.multiply.outer(np.asarray(t, float), self.direction)
 
 
-def fit_line_lsq(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares 3-D line (centroid, first right-singular vector)."""
-    c = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - c, full_matrices=False)
-    return c, vt[0] / np.linalg.norm(vt[0])
-
-
 def fit_needle_3d(points: np.ndarray, eps_mm: float = 1.5, min_samples: int = 3, residual_mm: float = 0.6,
                   max_trials: int = 1000, min_points: int = 5, seed: int = 0) -> Line3D:
     """DBSCAN outlier removal (largest cluster), RANSAC line, least-squares refit on the inliers."""
@@ -80,7 +74,7 @@ def fit_needle_3d(points: np.ndarray, eps_mm: float = 1.5, min_samples: int = 3,
                         rng=np.random.default_rng(seed))
     if model is None or inl is None or inl.sum() < min_points:
         raise NeedleNotFound(f"needle not found: no RANSAC consensus of {min_points} points within {residual_mm} mm")
-    c, d = fit_line_lsq(sub[inl])
+    c, d = fit_line(sub[inl])
     inliers = np.zeros(len(pts), bool)
     inliers[np.flatnonzero(keep)[inl]] = True
     line = Line3D(c, d, inliers, 0.0, len(pts))

@@ -28,7 +28,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..needle import MisalignmentMonitor, MonitorConfig, NeedleConfig
+from ..config import config_node
+from ..needle import DetectionConfig, MisalignmentMonitor, MonitorConfig
 from ..sim import Renderer, SimConfig, misaligned_pose, sample_scene
 from ..sim.render import needle_visibility
 from ..transforms import apply, compose, invert, make_transform, rot_z, translation
@@ -36,8 +37,11 @@ from .localize import NeedleNotFound, fit_needle_3d, short_line_point
 from .reposition import plane_errors, reposition
 
 
-@dataclass(frozen=True)
+@config_node("noise")
+@dataclass
 class NoiseConfig:
+    """Noise sources of a simulated trial (the structured config ``noise=default``)."""
+
     tracking_mm: float = 0.1
     tracking_deg: float = 0.1
     calibration_mm: float = 0.2
@@ -49,7 +53,8 @@ class NoiseConfig:
     deformation_per_mm: float = 0.03
 
 
-@dataclass(frozen=True)
+@config_node("search")
+@dataclass
 class SearchConfig:
     """Transverse search: probe turned by ``turn_deg``, ``range_mm`` along its short axis in ``step_mm`` steps."""
 
@@ -65,8 +70,11 @@ class SearchConfig:
     min_points: int = 5
 
 
-@dataclass(frozen=True)
+@config_node("trial")
+@dataclass
 class TrialConfig:
+    """Trial layout (the structured config ``trial=default``)."""
+
     image_size: tuple[int, int] = (256, 256)
     insertion_angle_deg: tuple[float, float] = (15.0, 40.0)
     monitor_frames: int = 8  # in-plane frames fed to the monitor before the misalignment
@@ -123,7 +131,7 @@ def prepare_trial(seed: int, theta_deg: float, dp_mm: float, sim: SimConfig, ren
 
     ys = np.arange(-search.range_mm / 2, search.range_mm / 2 + 1e-9, search.step_mm)
     poses = [compose(T_mis, rot_z(search.turn_deg), translation(y=float(y))) for y in ys]
-    nd_cfg = NeedleConfig(tip_rule="deepest", min_area_px=2)
+    nd_cfg = DetectionConfig(tip_rule="deepest", min_area_px=2)
     detections = [short_line_point(mask_at(T), spacing, search.correction, nd_cfg) for T in poses]
     return TrialData(scene, theta_deg, dp_mm, T_mis, poses, detections, visible_length(scene, T0, renderer), flagged, seed)
 

@@ -1,18 +1,21 @@
 """Simulator parameters, one dataclass per physical effect.
 
 A field given as a two-element list ``[lo, hi]`` is a *range*: it is drawn uniformly once per
-sweep (domain randomisation); a scalar is used as is. ``configs/sim/default.yaml`` mirrors these
-defaults field by field (a test keeps them equal).
+sweep (domain randomisation); a scalar is used as is. These dataclasses are the only copy of the defaults: ``SimConfig`` is registered as the structured
+config ``sim=default``, so ``sim.<effect>.<field>=...`` overrides are checked against it.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
-from typing import Any, Sequence, Union
+from typing import Any, Sequence
 
 import numpy as np
 
-Range = Union[float, Sequence[float]]
+from ..config import ConfigError, config_node
+
+Range = Any  # a scalar or ``[lo, hi]`` (OmegaConf types cannot express the union; checked in from_dict)
 
 
 def draw(rng: np.random.Generator, spec: Range) -> float:
@@ -88,7 +91,7 @@ class LogCompressionConfig:
 class TissueConfig:
     """Tissue layers separated by smooth boundaries, each layer with its own echogenicity."""
 
-    n_layers: Sequence[int] = field(default_factory=lambda: [3, 6])
+    n_layers: Any = field(default_factory=lambda: [3, 6])
     layer_contrast_db: float = 5.0  # std of the per-layer echogenicity offset
     boundary_tilt_deg: float = 12.0  # std of boundary tilt
     boundary_waviness_mm: Range = field(default_factory=lambda: [0.0, 1.5])
@@ -99,7 +102,7 @@ class TissueConfig:
 class FasciaConfig:
     """Specular fascia: thin, broken bright sheets, the main false positives of real images."""
 
-    count: Sequence[int] = field(default_factory=lambda: [2, 6])
+    count: Any = field(default_factory=lambda: [2, 6])
     thickness_mm: Range = field(default_factory=lambda: [0.2, 0.8])
     length_mm: Range = field(default_factory=lambda: [10.0, 50.0])
     tilt_deg_std: float = 10.0
@@ -112,7 +115,7 @@ class FasciaConfig:
 class HypoechoicConfig:
     """Hypoechoic regions: cysts (spheres) and vessels (tubes)."""
 
-    count: Sequence[int] = field(default_factory=lambda: [0, 3])
+    count: Any = field(default_factory=lambda: [0, 3])
     radius_mm: Range = field(default_factory=lambda: [1.5, 6.0])
     echogenicity: Range = field(default_factory=lambda: [0.03, 0.3])
     vessel_fraction: float = 0.5
@@ -123,17 +126,17 @@ class HypoechoicConfig:
 class DistractorConfig:
     """Straight needle-like bright rods that are not the needle."""
 
-    count: Sequence[int] = field(default_factory=lambda: [0, 2])
+    count: Any = field(default_factory=lambda: [0, 2])
     length_mm: Range = field(default_factory=lambda: [5.0, 15.0])
     diameter_mm: Range = field(default_factory=lambda: [0.3, 0.8])
     amplitude: Range = field(default_factory=lambda: [10.0, 30.0])
 
 
 @dataclass
-class NeedleConfig:
+class NeedleSimConfig:
     """A straight steel needle: specular shaft, bright tip, comet-tail reverberation, acoustic shadow."""
 
-    gauge: Sequence[int] = field(default_factory=lambda: [18, 22])
+    gauge: Any = field(default_factory=lambda: [18, 22])
     insertion_angle_deg: Range = field(default_factory=lambda: [10.0, 50.0])
     shaft_amplitude: Range = field(default_factory=lambda: [30.0, 80.0])  # at normal incidence, vs tissue
     shaft_min_fraction: Range = field(default_factory=lambda: [0.15, 0.45])  # s_min of S(beta)
@@ -166,6 +169,7 @@ class TransverseSweepConfig:
     range_mm: Range = field(default_factory=lambda: [20.0, 40.0])
 
 
+@config_node("sim")
 @dataclass
 class SimConfig:
     """All simulator parameters."""
@@ -181,7 +185,7 @@ class SimConfig:
     fascia: FasciaConfig = field(default_factory=FasciaConfig)
     hypoechoic: HypoechoicConfig = field(default_factory=HypoechoicConfig)
     distractors: DistractorConfig = field(default_factory=DistractorConfig)
-    needle: NeedleConfig = field(default_factory=NeedleConfig)
+    needle: NeedleSimConfig = field(default_factory=NeedleSimConfig)
     insertion: InsertionSweepConfig = field(default_factory=InsertionSweepConfig)
     transverse: TransverseSweepConfig = field(default_factory=TransverseSweepConfig)
 
@@ -204,8 +208,25 @@ def _from_dict(cls, d: dict[str, Any], where: str):
         if is_dataclass(default):
             kwargs[key] = _from_dict(type(default), dict(value), f"{where}.{key}")
         else:
-            kwargs[key] = list(value) if isinstance(value, (list, tuple)) else value
+            value = list(value) if isinstance(value, (list, tuple)) else value
+            _check_like(f"{where}.{key}", value, default)
+            kwargs[key] = value
     return cls(**kwargs)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_like(key: str, value: Any, default: Any) -> None:
+    """A numeric setting stays numeric: a finite scalar or a ``[lo, hi]`` range with lo <= hi."""
+    if isinstance(default, str) or default is None:
+        return
+    if _is_num(value):
+        return
+    if (isinstance(value, list) and len(value) == 2 and all(_is_num(v) for v in value) and value[0] <= value[1]):
+        return
+    raise ConfigError(f"{key}={value!r}: must be a finite number or a range [lo, hi] with lo <= hi")
 
 
 def draw_int(rng: np.random.Generator, spec: Sequence[int] | int) -> int:

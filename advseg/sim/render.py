@@ -15,7 +15,7 @@ from scipy.ndimage import correlate1d
 
 from ..transforms import ImageGrid, apply, invert
 from .config import SimConfig
-from .scene import Fascia, Hypoechoic, Needle, Scene
+from .scene import Fascia, Hypoechoic, Scene, SceneNeedle
 
 FOUR_LN2 = 4.0 * np.log(2.0)
 LOG_RAYLEIGH_MEAN_DB = -2.51  # E[20 log10 |S|] for a unit-power complex Gaussian S
@@ -118,7 +118,7 @@ def _probe_frame_line(T_probe_world: np.ndarray, start: np.ndarray, direction: n
     return apply(T_probe_world, start), T_probe_world[:3, :3] @ direction
 
 
-def needle_visibility(needle: Needle, T_probe_world: np.ndarray, grid: ImageGrid, imaging: dict, n: int = 4001):
+def needle_visibility(needle: SceneNeedle, T_probe_world: np.ndarray, grid: ImageGrid, imaging: dict, n: int = 4001):
     """Sample the inserted needle: arc length s, probe-frame points and whether each is imaged.
 
     A point is imaged when it lies within the beam's half-thickness (|y| <= W(z)/2) and in view.
@@ -278,7 +278,7 @@ class Renderer:
         mask, _, _ = self._shaft(nd, a, d, scene.imaging)
         return mask, self._needle_record(nd, s, p, visible, a + nd.length * d, d, mask)
 
-    def _shaft(self, nd: Needle, a: np.ndarray, d: np.ndarray, im: dict):
+    def _shaft(self, nd: SceneNeedle, a: np.ndarray, d: np.ndarray, im: dict):
         """Mask (visible part, one diameter wide) and the projected shaft geometry in its window."""
         g = self.grid
         mask = np.zeros((g.rows, g.cols), dtype=bool)
@@ -291,7 +291,7 @@ class Renderer:
             mask[sub] = (geo.offset**2 + geo.along**2 <= r * r) & in_beam
         return mask, sub, geo
 
-    def _needle(self, nd: Needle, T_pw: np.ndarray, echo, coherent, im: dict, px: float):
+    def _needle(self, nd: SceneNeedle, T_pw: np.ndarray, echo, coherent, im: dict, px: float):
         g = self.grid
         s, p, visible, a, d = needle_visibility(nd, T_pw, g, im)
         beta = np.degrees(np.arcsin(min(abs(d[2]), 1.0)))
@@ -326,7 +326,7 @@ class Renderer:
         record = self._needle_record(nd, s, p, visible, tip, d, mask)
         return echo, coherent, mask, record
 
-    def _needle_record(self, nd: Needle, s, p, visible, tip, d, mask) -> dict:
+    def _needle_record(self, nd: SceneNeedle, s, p, visible, tip, d, mask) -> dict:
         g = self.grid
         tip_row, tip_col = g.to_pixel(tip[0], tip[2])
         pn = float(np.hypot(d[0], d[2]))

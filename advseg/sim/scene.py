@@ -71,7 +71,7 @@ class Rod:
 
 
 @dataclass
-class Needle:
+class SceneNeedle:
     """The needle: a rod entering at the skin, plus tip, reverberation and shadow parameters."""
 
     entry: np.ndarray
@@ -106,7 +106,7 @@ class Scene:
     fascia: list[Fascia]
     hypoechoic: list[Hypoechoic]
     distractors: list[Rod]
-    needle: Needle | None
+    needle: SceneNeedle | None
     imaging: dict[str, float] = field(default_factory=dict)
 
 
@@ -115,7 +115,7 @@ def _unit(v) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def sample_needle(rng: np.random.Generator, cfg: SimConfig, side: float) -> Needle:
+def sample_needle(rng: np.random.Generator, cfg: SimConfig, side: float) -> SceneNeedle:
     """A needle inserted in the reference plane y = 0 from the left (side=-1) or right (side=+1)."""
     n = cfg.needle
     half_w = cfg.probe.width_mm / 2
@@ -129,7 +129,7 @@ def sample_needle(rng: np.random.Generator, cfg: SimConfig, side: float) -> Need
     max_len_lateral = (abs(entry[0]) + half_w * 0.85) / np.cos(a)
     gauge = draw_int(rng, n.gauge)
     gauge = min(GAUGE_DIAMETER_MM, key=lambda g: abs(g - gauge))
-    return Needle(
+    return SceneNeedle(
         entry=entry,
         direction=direction,
         length=0.0,

@@ -14,6 +14,7 @@ from typing import Iterator
 
 import numpy as np
 
+from ..data.format import write_dataset
 from ..transforms import compose, rot_z, translation
 from .config import SimConfig, draw
 from .render import Frame, Renderer
@@ -133,8 +134,6 @@ def simulate_dataset(
     how many sweeps are generated. Files are written to a temporary folder and moved into place,
     so an interrupted run never leaves a half-written dataset.
     """
-    from ..data.format import write_dataset
-
     rows, cols = (int(v) for v in image_size)
     if rows < 16 or cols < 16:
         raise ValueError(f"image_size must be at least 16 x 16, got {list(image_size)}")

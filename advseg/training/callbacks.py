@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
 from typing import Any
 
 import lightning.pytorch as pl
-import torch
 from lightning.pytorch.callbacks import Callback, Checkpoint, ModelCheckpoint
+from lightning.pytorch.loggers import TensorBoardLogger
+
+from ..checkpoint import load_checkpoint
+from ..jsonio import write_json
 
 
 class PhaseCheckpoint(Checkpoint):
@@ -33,12 +35,6 @@ class PhaseCheckpoint(Checkpoint):
             trainer.save_checkpoint(self.dirpath / "phase2_adversarial.ckpt")
 
 
-def write_json(path: Path, obj: Any) -> None:
-    """Write JSON atomically (a temporary file, then a rename)."""
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, default=str))
-    tmp.replace(path)
-
 
 class RunSummary(Callback):
     """Writes ``metrics.json`` (final and best validation metrics) and fills TensorBoard's HPARAMS tab.
@@ -59,7 +55,7 @@ class RunSummary(Callback):
         best_score = float(score) if score is not None else math.nan
         best_epoch = None
         if self.best.best_model_path and Path(self.best.best_model_path).exists():
-            best_epoch = int(torch.load(self.best.best_model_path, map_location="cpu", weights_only=False)["epoch"])
+            best_epoch = int(load_checkpoint(self.best.best_model_path)["epoch"])
         metrics = {"monitor": self.best.monitor, "best": {"value": best_score, "epoch": best_epoch,
                                                           "checkpoint": self.best.best_model_path},
                    "final": module.last_val_metrics, "epochs_run": trainer.current_epoch,
@@ -68,4 +64,8 @@ class RunSummary(Callback):
         if trainer.logger:
             final = {f"hparam/{k}": v for k, v in module.last_val_metrics.items() if isinstance(v, float)}
             final["hparam/best"] = best_score
-            trainer.logger.log_hyperparams(self.hparams, final)
+            if isinstance(trainer.logger, TensorBoardLogger):  # fills TensorBoard's HPARAMS tab
+                trainer.logger.log_hyperparams(self.hparams, final)
+            else:
+                trainer.logger.log_hyperparams(self.hparams)
+                trainer.logger.log_metrics({k: v for k, v in final.items() if math.isfinite(v)})

@@ -3,9 +3,11 @@
 Phase 1 (``supervised_epochs``): the generator alone on L_Seg (Eq. 3), Adam lr 1e-4.
 Phase 2 (``adversarial_epochs``): alternating updates, the generator on L_Gen (Eq. 5) and the
 discriminator on L_Adv (Eq. 4), Adam lr 5e-5 and 1e-5, both halved every 8 epochs.
+Optimizers and schedulers are ``_target_`` configs (:mod:`advseg.training.optim`).
 
 Manual optimisation throughout (Lightning's ``global_step`` counts optimizer steps, so it grows
-twice per batch in phase 2); schedulers are stepped by hand once per epoch of their phase; the
+twice per batch in phase 2); schedulers are stepped by hand (per epoch of their phase, per batch
+for one-cycle, with the monitored metric for plateau); the
 phase is a function of ``current_epoch``, so checkpoints and resumption work on epochs.
 """
 
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import math
 import random
+from pathlib import Path
 from typing import Any
 
 import lightning.pytorch as pl
@@ -20,25 +23,22 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from ..checkpoint import load_checkpoint, load_state_into
 from ..losses import SegmentationLoss, discriminator_loss, generator_adversarial_loss
-from ..models import Discriminator, build_generator
 from ..metrics.pixel import MaskStats
+from ..models import Discriminator, build_generator
+from .optim import (
+    PHASE_OPTIMIZERS,
+    build_optimizer,
+    build_scheduler,
+    needs_metric,
+    steps_per_batch,
+)
 
 
 class NonFiniteLossError(RuntimeError):
     """A loss term became NaN or infinite; the message names the term, the epoch and the step."""
 
-
-def _adam(params, cfg: dict) -> torch.optim.Adam:
-    return torch.optim.Adam(params, lr=float(cfg["lr"]), betas=tuple(cfg.get("betas", (0.5, 0.999))),
-                            weight_decay=float(cfg.get("weight_decay", 0.0)))
-
-
-def _step_lr(opt, cfg: dict) -> torch.optim.lr_scheduler.LRScheduler:
-    step = int(cfg.get("step_size") or 0)
-    if step > 0:
-        return torch.optim.lr_scheduler.StepLR(opt, step_size=step, gamma=float(cfg.get("gamma", 0.5)))
-    return torch.optim.lr_scheduler.LambdaLR(opt, lambda _: 1.0)
 
 
 class AdvSegModule(pl.LightningModule):
@@ -53,6 +53,8 @@ class AdvSegModule(pl.LightningModule):
         phases: dict[str, Any],
         val: dict[str, Any] | None = None,
         preprocess: dict[str, Any] | None = None,
+        scheduler: dict[str, Any] | None = None,
+        monitor: str = "val/iou",
     ):
         """``preprocess`` (image_size, multiple, normalisation) is stored so that a checkpoint alone
         is enough for inference (:meth:`advseg.inference.Segmenter.from_checkpoint`)."""
@@ -92,20 +94,40 @@ class AdvSegModule(pl.LightningModule):
 
     # -- optimisation ---------------------------------------------------------------------
     def configure_optimizers(self):
-        o = self.hparams.optim
-        opts = [_adam(self.generator.parameters(), o["supervised"]),
-                _adam(self.generator.parameters(), o["generator"]),
-                _adam(self.discriminator.parameters(), o["discriminator"])]
-        scheds = [_step_lr(opt, cfg) for opt, cfg in zip(opts, (o["supervised"], o["generator"], o["discriminator"]))]
+        o, sch = self.hparams.optim, self.hparams.scheduler or {}
+        params = {"supervised": self.generator.parameters, "generator": self.generator.parameters,
+                  "discriminator": self.discriminator.parameters}
+        opts = [build_optimizer(o[k], params[k](), f"optim.{k}") for k in PHASE_OPTIMIZERS]
+        steps = self._steps_per_epoch()
+        epochs = {"supervised": self.supervised_epochs, "generator": self.adversarial_epochs,
+                  "discriminator": self.adversarial_epochs}
+        scheds = [build_scheduler(sch.get(k), opt, epochs[k], steps, f"scheduler.{k}")
+                  for k, opt in zip(PHASE_OPTIMIZERS, opts)]
         return opts, [{"scheduler": s, "interval": "epoch"} for s in scheds]
 
+    def _steps_per_epoch(self) -> int:
+        try:
+            total = self.trainer.estimated_stepping_batches
+            return max(int(total // max(self.trainer.max_epochs or 1, 1)), 1)
+        except (RuntimeError, AttributeError, ValueError, TypeError):
+            return 1
+
     def _check_finite(self, values: dict[str, torch.Tensor]) -> None:
-        for name, v in values.items():
+        """Raise naming the first non-finite term (the parts before their sum)."""
+        names = [k for k in values if k != "total"] + (["total"] if "total" in values else [])
+        for name in names:
+            v = values[name]
             if not torch.isfinite(v.detach()).all():
                 raise NonFiniteLossError(
                     f"loss term '{name}' is {float(v.detach())} in the {self.phase} phase at epoch {self.current_epoch}, "
-                    f"global step {self.global_step}; the last checkpoint (checkpoints/last.ckpt) was saved before it"
-                )
+                    f"global step {self.global_step}; {self._checkpoint_note()}")
+
+    def _checkpoint_note(self) -> str:
+        root = getattr(self.trainer, "default_root_dir", None)
+        last = Path(root) / "checkpoints" / "last.ckpt" if root else None
+        if last is not None and last.is_file():
+            return f"the last checkpoint ({last}, end of an earlier epoch) was saved before it"
+        return "no checkpoint was saved yet"
 
     def _update(self, opt, loss: torch.Tensor, params) -> None:
         opt.zero_grad(set_to_none=True)
@@ -113,6 +135,9 @@ class AdvSegModule(pl.LightningModule):
         if self.grad_clip > 0:
             torch.nn.utils.clip_grad_norm_(params, self.grad_clip)
         opt.step()
+        for sched, o in zip(self.lr_schedulers(), self.optimizers()):
+            if o is opt and steps_per_batch(sched):
+                sched.step()
 
     def training_step(self, batch: dict, batch_idx: int) -> None:
         x, y = batch["image"], batch["mask"]
@@ -164,11 +189,13 @@ class AdvSegModule(pl.LightningModule):
         opt_sup, opt_g, opt_d = self.optimizers()
         self.log_dict({"lr/supervised": opt_sup.param_groups[0]["lr"], "lr/generator": opt_g.param_groups[0]["lr"],
                        "lr/discriminator": opt_d.param_groups[0]["lr"]})
-        if self.phase == self.SUPERVISED:
-            sup.step()
-        else:
-            gen.step()
-            dis.step()
+        for sched in ((sup,) if self.phase == self.SUPERVISED else (gen, dis)):
+            if needs_metric(sched):
+                value = self.trainer.callback_metrics.get(self.hparams.monitor)
+                if value is not None:
+                    sched.step(float(value))
+            elif not steps_per_batch(sched):
+                sched.step()
 
     # -- validation -----------------------------------------------------------------------
     def on_validation_epoch_start(self) -> None:
@@ -229,10 +256,10 @@ class AdvSegModule(pl.LightningModule):
 
 def load_generator_weights(module: nn.Module, path: str) -> dict[str, Any]:
     """Initialise from another run's checkpoint (weights only, e.g. phase 2 from phase 1)."""
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    ckpt = load_checkpoint(path, "init_ckpt")
     state = ckpt.get("state_dict", ckpt)
-    missing, unexpected = module.load_state_dict(state, strict=False)
+    missing, unexpected = load_state_into(module, state, "init_ckpt", path, strict=False)
     gen_missing = [k for k in missing if k.startswith("generator.")]
     if gen_missing:
-        raise ValueError(f"init_ckpt '{path}': generator weights missing, e.g. {gen_missing[:3]}")
+        raise ValueError(f"init_ckpt={path}: generator weights missing, e.g. {gen_missing[:3]}")
     return {"missing": missing, "unexpected": unexpected}

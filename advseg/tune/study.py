@@ -16,7 +16,6 @@ with the user's overrides plus the sampled values and trains into its own run fo
 from __future__ import annotations
 
 import csv
-import json
 import math
 import time
 import traceback
@@ -26,6 +25,8 @@ from typing import Any, Callable
 
 import optuna
 from optuna.trial import TrialState
+
+from ..jsonio import write_json
 
 OVER_BUDGET = "over budget"
 FINISHED = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
@@ -96,8 +97,26 @@ def storage_for(storage: str | None, out: Path):
     return JournalStorage(JournalFileBackend(str(out / "study.journal")))
 
 
+class StorageError(ValueError):
+    """The study's storage cannot be opened; the message names the URL."""
+
+
+def open_storage(storage):
+    """An RDB storage for a URL (checked once, so a bad URL is one line, not a retry loop), or the journal."""
+    if not isinstance(storage, str):
+        return storage
+    from optuna.storages import RDBStorage
+
+    try:
+        return RDBStorage(storage)
+    except Exception as e:  # SQLAlchemy / driver errors: unparsable URL, unwritable path, unreachable server
+        text = " ".join(str(e).split()) or type(e).__name__
+        raise StorageError(f"storage={storage}: cannot be opened ({text[:200]})") from None
+
+
 def open_study(name: str, storage, direction: str, sampler, pruner) -> optuna.Study:
     """Create the study or attach to it (several workers may race to create it)."""
+    storage = open_storage(storage)
     for attempt in range(5):
         try:
             return optuna.create_study(study_name=name, storage=storage, direction=direction, sampler=sampler,
@@ -186,9 +205,9 @@ def write_report(study: optuna.Study, out: Path, space: list[Param]) -> dict[str
         imp = optuna.importance.get_param_importances(study, evaluator=evaluator)
         report["importance"] = {"evaluator": "fANOVA (optuna.importance.FanovaImportanceEvaluator, seed 0)",
                                 "n_complete_trials": len(done), "importances": imp}
-        (out / "importance.json").write_text(json.dumps(report["importance"], indent=2))
+        write_json(out / "importance.json", report["importance"])
     _plots(trials, report.get("importance"), out)
-    (out / "report.json").write_text(json.dumps(report, indent=2, default=str))
+    write_json(out / "report.json", report)
     return report
 
 

@@ -27,5 +27,8 @@ phases:
   adversarial_epochs: 3
 optim:
   supervised: {lr: 1.0e-3}
-  generator: {lr: 2.0e-4, step_size: 2}
-  discriminator: {lr: 1.0e-4, step_size: 2}
+  generator: {lr: 2.0e-4}
+  discriminator: {lr: 1.0e-4}
+scheduler:
+  generator: {step_size: 2}
+  discriminator: {step_size: 2}

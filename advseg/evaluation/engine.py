@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import json
 import math
 import time
 from pathlib import Path
@@ -12,12 +11,20 @@ import cv2
 import numpy as np
 from omegaconf import DictConfig
 
+from ..config import to_dict
 from ..data.check import check_dataset
-from ..data.format import IMAGE_DIR, MASK_DIR, list_stems, read_manifest, read_png
+from ..data.format import (
+    IMAGE_DIR,
+    MASK_DIR,
+    frame_file,
+    list_stems,
+    read_manifest,
+    read_png,
+)
 from ..data.splits import load_splits
-from ..needle import Needle, NeedleConfig, find_needle
+from ..jsonio import write_json
+from ..needle import DetectedNeedle, DetectionConfig, find_needle
 from ..needle.metrics import evaluate_frame, format_table, summarise
-from .common import to_dict
 
 
 def select_ids(root: Path, split: str, splits_file: Path | None) -> list[str]:
@@ -30,7 +37,7 @@ def select_ids(root: Path, split: str, splits_file: Path | None) -> list[str]:
     return [i for i in ids if i in chosen]
 
 
-def draw_overlay(image: np.ndarray, gt: np.ndarray, pred: np.ndarray, gt_n: Needle | None, pr_n: Needle | None) -> np.ndarray:
+def draw_overlay(image: np.ndarray, gt: np.ndarray, pred: np.ndarray, gt_n: DetectedNeedle | None, pr_n: DetectedNeedle | None) -> np.ndarray:
     """Image | ground truth (green) | prediction (red) with the fitted needles and tips."""
     img = cv2.cvtColor(cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8), cv2.COLOR_GRAY2BGR)
     panels = [img.copy()]
@@ -53,7 +60,7 @@ def evaluate(cfg: DictConfig) -> dict:
     rep = check_dataset(root)
     rep.raise_if_failed()
     spacing = rep.info.pixel_spacing_mm
-    needle_cfg = NeedleConfig(**to_dict(cfg.needle))
+    needle_cfg = DetectionConfig(**to_dict(cfg.needle))
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -87,8 +94,8 @@ def evaluate(cfg: DictConfig) -> dict:
 
     rows = []
     for k, fid in enumerate(ids):
-        image = read_png(root / IMAGE_DIR / f"{fid}.png")
-        gt = read_png(root / MASK_DIR / f"{fid}.png") > 0
+        image = read_png(frame_file(root / IMAGE_DIR, fid))
+        gt = read_png(frame_file(root / MASK_DIR, fid)) > 0
         timing = {"time_ms": math.nan, "pipeline_time_ms": math.nan}
         if segmenter is not None:
             t0 = time.perf_counter()
@@ -97,7 +104,7 @@ def evaluate(cfg: DictConfig) -> dict:
             timing = {"time_ms": pred.net_ms, "pipeline_time_ms": 1000 * (time.perf_counter() - t0)}
             mask = pred.mask
         else:
-            mask = read_png(Path(pred_dir) / f"{fid}.png")
+            mask = read_png(frame_file(Path(pred_dir), fid))
             if mask.shape[:2] != gt.shape:
                 raise ValueError(f"{Path(pred_dir) / (fid + '.png')}: size {mask.shape[:2]} differs from the ground "
                                  f"truth {gt.shape}; save predictions at native resolution")
@@ -121,6 +128,6 @@ def evaluate(cfg: DictConfig) -> dict:
     summary["source"] = {"ckpt_path": str(ckpt) if ckpt else None, "predictions_dir": str(pred_dir) if pred_dir else None,
                          "data_root": str(root), "split": data.get("split", "all"), "pixel_spacing_mm": list(spacing),
                          "needle": to_dict(cfg.needle), "continuity_threshold": t_con}
-    (out / "metrics.json").write_text(json.dumps(summary, indent=2))
+    write_json(out / "metrics.json", summary)
     print(format_table(summary))
     return summary

@@ -1,0 +1,57 @@
+"""``scripts/demo.py`` (``make demo``): train, score the best model on held-out simulated sweeps, summarise."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from ..config import compose_config, select, to_dict
+from ..evaluation import evaluate
+from ..sim import SimConfig, simulate_dataset
+from ..training.run import train
+
+
+def _fmt(summary: dict, key: str, unit: str = "") -> str:
+    s = summary.get(key) or {}
+    mean, med = s.get("mean"), s.get("median")
+    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
+        return "n/a"
+    return f"{mean:.3f}{unit} (median {med:.3f}{unit}, {s.get('n', 0)} frames)"
+
+
+def demo(cfg: DictConfig) -> dict:
+    out = Path(cfg.paths.output_dir)
+    if (out / "metrics.json").is_file() and not cfg.get("ckpt_path"):
+        print(f"{out} holds a finished run: scoring its best checkpoint again")
+    else:
+        train(cfg)
+    spec, held = to_dict(cfg.data.simulate), to_dict(cfg.heldout)
+    size = list(spec["image_size"])
+    root = Path(cfg.paths.data_dir) / (f"sim-heldout-{spec['mode']}-{held['n_sweeps']}x{held['frames_per_sweep']}-"
+                                       f"{size[0]}x{size[1]}-seed{held['seed']}")
+    if not (root / "dataset.json").exists():
+        simulate_dataset(root, SimConfig.from_dict(to_dict(cfg.sim)), n_sweeps=int(held["n_sweeps"]),
+                         frames_per_sweep=int(held["frames_per_sweep"]), image_size=tuple(size),
+                         seed=int(held["seed"]), mode=str(spec["mode"]))
+    best = out / "checkpoints" / "best.ckpt"
+    ev_dir = out / "eval_heldout"
+    summary = evaluate(compose_config("eval", [f"ckpt_path={best}", f"data.root={root}", f"paths.output_dir={ev_dir}",
+                                               f"n_overlays={int(held['n_overlays'])}"]))
+    lines = [
+        "",
+        "== AdvSeg demo ==",
+        f"run folder:            {out}",
+        f"best checkpoint:       {best} ({select(cfg, 'monitor')})",
+        f"held-out sweeps:       {root} ({summary.get('n_frames')} frames, seed {held['seed']})",
+        f"IoU:                   {_fmt(summary, 'iou')}",
+        f"tip error:             {_fmt(summary, 'tip_error_mm', ' mm')}",
+        f"angle error:           {_fmt(summary, 'angle_error_deg', ' deg')}",
+        f"missed / false frames: {summary.get('missed_frames')} / {summary.get('false_positive_frames')}",
+        f"per-frame results:     {ev_dir}/per_image.csv, overlays in {ev_dir}/overlays",
+        f"training curves:       tensorboard --logdir {out}/tensorboard",
+        f"your own data:         python scripts/eval.py ckpt_path={best} data.root=DIR paths.output_dir=OUT",
+    ]
+    print("\n".join(lines))
+    return summary

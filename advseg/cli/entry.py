@@ -1,0 +1,96 @@
+"""The one entry point of every verb: compose (bad overrides: one line, exit 2), run, report errors.
+
+``scripts/<verb>.py`` is two lines: ``from advseg.cli.entry import main; main("<config>", "<module:function>")``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import sys
+from typing import Any
+
+from ..config import CONFIG_DIR, ConfigError
+
+# Modules whose dataclasses are registered as structured configs (imported before composing).
+SCHEMA_MODULES = ("advseg.sim.config", "advseg.needle", "advseg.robot.trial")
+EXIT_BAD_INPUT, EXIT_INTERRUPTED = 2, 130
+
+
+class BadInput(Exception):
+    """A user-facing failure: the message is the one line printed, the exit status is 2."""
+
+
+def register_schemas() -> None:
+    for name in SCHEMA_MODULES:
+        importlib.import_module(name)
+
+
+def bad_input_types() -> tuple[type[BaseException], ...]:
+    """The exceptions that mean bad input (a file, key, URL, checkpoint or value), not a bug."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    from ..checkpoint import CheckpointError
+    from ..data.format import DatasetError
+    from ..training.module import NonFiniteLossError
+
+    return (BadInput, ConfigError, DatasetError, CheckpointError, NonFiniteLossError, OmegaConfBaseException,
+            ValueError, FileNotFoundError, FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError,
+            KeyError, OSError)
+
+
+def one_line(e: BaseException) -> str:
+    text = str(e).strip() or type(e).__name__
+    if isinstance(e, KeyError) and text.startswith(("'", '"')):
+        text = text[1:-1]
+    return " ".join(text.split())
+
+
+def precheck(config_name: str, overrides: list[str]) -> None:
+    """Compose once with the compose API so that a bad override is one line and exit 2, not Hydra's page."""
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+            compose(config_name, overrides=overrides)
+    except (HydraException, OmegaConfBaseException, ValueError) as e:
+        cause = e.__cause__ or e.__context__
+        detail = f": {one_line(cause).split(' full_key:')[0]}" if cause is not None and str(cause) not in str(e) else ""
+        msg = (one_line(e) + detail).replace(" Set the environment variable HYDRA_FULL_ERROR=1 for a complete stack trace.", "")
+        print(f"error: {msg}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def run_verb(target: str, cfg: Any) -> Any:
+    """Run ``module:function`` on the config; bad input exits 2 with one line; Ctrl-C exits 130."""
+    logging.getLogger("lightning.pytorch").propagate = False  # Lightning prints its own lines
+    module, _, name = target.partition(":")
+    fn = getattr(importlib.import_module(module), name)
+    try:
+        return fn(cfg)
+    except KeyboardInterrupt:
+        from ..training.interrupt import interrupted_message
+
+        print(interrupted_message(cfg), file=sys.stderr)
+        sys.exit(EXIT_INTERRUPTED)
+    except bad_input_types() as e:
+        print(f"error: {one_line(e)}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def main(config_name: str, target: str) -> None:
+    """Compose ``configs/<config_name>.yaml`` from the command line and run ``target`` on it."""
+    import hydra
+
+    register_schemas()
+    args = sys.argv[1:]
+    if not any(a.startswith("-") for a in args):  # --cfg, --multirun, ...: Hydra's own handling
+        precheck(config_name, args)
+
+    @hydra.main(config_path=str(CONFIG_DIR), config_name=config_name, version_base="1.3")
+    def _main(cfg):
+        return run_verb(target, cfg)
+
+    _main()

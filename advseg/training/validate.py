@@ -1,0 +1,74 @@
+"""Checks of a composed training config before anything is read, simulated or written.
+
+Every message names the key and the value (:class:`advseg.config.ConfigError`, exit 2).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from omegaconf import DictConfig
+
+from ..config import ConfigError, check_number, check_size, select, to_plain
+
+# Keys the validation loop logs (val/<k>); ``monitor`` must be one of them.
+MONITOR_KEYS = ("val/iou", "val/dice", "val/recall", "val/precision", "val/fp_frames", "val/loss")
+NORMALISATIONS = ("minmax", "unit", "zscore")
+
+
+def validate_train_config(cfg: DictConfig) -> None:
+    """Raise :class:`ConfigError` for the first invalid setting of a training config."""
+    data = cfg.data
+    check_size("data.image_size", to_plain(select(data, "image_size")), optional=True)
+    check_number("data.multiple", select(data, "multiple", 32), low=1, integer=True)
+    check_number("data.batch_size", select(data, "batch_size"), low=1, integer=True)
+    check_number("data.num_workers", select(data, "num_workers", 0), low=0, integer=True)
+    check_number("data.val_fraction", select(data, "val_fraction", 0.2), low=0.0, high=1.0, low_open=True)
+    check_number("data.test_fraction", select(data, "test_fraction", 0.0), low=0.0, high=1.0)
+    check_number("data.n_folds", select(data, "n_folds"), low=2, integer=True, optional=True)
+    norm = select(data, "normalisation", "minmax")
+    if norm not in NORMALISATIONS:
+        raise ConfigError(f"data.normalisation={norm!r}: must be one of {NORMALISATIONS}")
+    spec = select(data, "simulate")
+    if spec:
+        check_number("data.simulate.n_sweeps", select(spec, "n_sweeps"), low=2, integer=True)
+        check_number("data.simulate.frames_per_sweep", select(spec, "frames_per_sweep"), low=1, integer=True)
+        check_size("data.simulate.image_size", to_plain(select(spec, "image_size")))
+    check_number("phases.supervised_epochs", select(cfg, "phases.supervised_epochs"), low=0, integer=True)
+    check_number("phases.adversarial_epochs", select(cfg, "phases.adversarial_epochs"), low=0, integer=True)
+    if int(cfg.phases.supervised_epochs) + int(cfg.phases.adversarial_epochs) == 0:
+        raise ConfigError("phases.supervised_epochs=0 and phases.adversarial_epochs=0: nothing would be trained")
+    for k in ("g_steps", "d_steps"):
+        check_number(f"phases.{k}", select(cfg, f"phases.{k}", 1), low=1, integer=True)
+    for name, term in (to_plain(select(cfg, "loss.terms")) or {}).items():
+        if isinstance(term, dict) and "weight" in term:
+            check_number(f"loss.terms.{name}.weight", term["weight"], low=0.0)
+    for phase in ("supervised", "generator", "discriminator"):
+        node = select(cfg, f"optim.{phase}")
+        if node is None or "_target_" not in node:
+            raise ConfigError(f"optim.{phase}: needs a _target_ such as torch.optim.Adam")
+        if "lr" in node:
+            check_number(f"optim.{phase}.lr", node["lr"], low=0.0, low_open=True)
+    check_number("optim.grad_clip", select(cfg, "optim.grad_clip", 0.0), low=0.0)
+    check_number("val.threshold", select(cfg, "val.threshold", 0.5), low=0.0, high=1.0, low_open=True)
+    check_number("seed", select(cfg, "seed"), low=0, integer=True)
+    monitor = select(cfg, "monitor")
+    if monitor not in MONITOR_KEYS:
+        raise ConfigError(f"monitor={monitor!r}: must be one of {MONITOR_KEYS}")
+    if select(cfg, "monitor_mode") not in ("min", "max"):
+        raise ConfigError(f"monitor_mode={select(cfg, 'monitor_mode')!r}: must be min or max")
+
+
+def protected_differences(saved: dict[str, Any], given: dict[str, Any], keys: list[str]) -> list[str]:
+    """``key: saved -> given`` for each dotted key whose value differs between two configs."""
+    out = []
+    for k in keys:
+        a, b = select(saved, k), select(given, k)
+        if a != b:
+            out.append(f"{k}: {_short(a)} -> {_short(b)}")
+    return out
+
+
+def _short(v: Any) -> str:
+    s = repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."

@@ -1,0 +1,3 @@
+# Needs the `rich` package (pip install rich).
+rich_progress_bar:
+  _target_: lightning.pytorch.callbacks.RichProgressBar

@@ -1,0 +1,3 @@
+supervised: null
+generator: null
+discriminator: null
