@@ -8,7 +8,7 @@ tensors, numbers, strings and containers, so they load this way.
 from __future__ import annotations
 
 import pickle
-import zipfile
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -29,14 +29,16 @@ def load_checkpoint(path: str | Path, key: str = "ckpt_path") -> dict[str, Any]:
     if p.stat().st_size == 0:
         raise CheckpointError(f"{key}={p}: empty file, not a checkpoint")
     try:
-        obj = torch.load(p, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # e.g. "Detected pickle protocol 4": the refusal below says it all
+            warnings.simplefilter("ignore")
+            obj = torch.load(p, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else ""
         if "weights_only" in str(e) or "Unsupported global" in str(e):
             raise CheckpointError(f"{key}={p}: refused, the file holds objects that would run code when loaded "
                                   f"(only plain tensors and numbers are accepted)") from None
         raise CheckpointError(f"{key}={p}: not a readable checkpoint ({first[:120]})") from None
-    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError) as e:
+    except Exception as e:  # torch raises many kinds on a truncated or foreign file (IndexError, EOFError, ...)
         first = (str(e).strip().splitlines() or [type(e).__name__])[0]
         raise CheckpointError(f"{key}={p}: truncated or not a checkpoint ({first[:120]})") from None
     if not isinstance(obj, dict):

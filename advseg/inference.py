@@ -12,7 +12,7 @@ import torch.nn as nn
 
 from .checkpoint import load_state_into, load_training_checkpoint
 from .data.datamodule import normalise
-from .data.letterbox import Letterbox
+from .data.letterbox import Letterbox, LetterboxParams
 from .models import build_generator
 
 
@@ -53,14 +53,18 @@ class Segmenter:
         if self.device.type == "cuda":
             torch.cuda.synchronize()
 
+    def prepare(self, image: np.ndarray) -> tuple[torch.Tensor, LetterboxParams]:
+        """The network input for one native frame (normalise, resize, pad) and the letterbox used."""
+        x = normalise(image, self.normalisation)
+        p = self.letterbox.params(x.shape)
+        x = self.letterbox.pad(self.letterbox.resize(x, p), p)
+        return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None, None].to(self.device), p
+
     @torch.inference_mode()
     def predict(self, image: np.ndarray) -> Prediction:
         """Segment one native grayscale frame (uint8 or uint16)."""
         t0 = time.perf_counter()
-        x = normalise(image, self.normalisation)
-        p = self.letterbox.params(x.shape)
-        x = self.letterbox.pad(self.letterbox.resize(x, p), p)
-        xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None, None].to(self.device)
+        xt, p = self.prepare(image)
         self._sync()
         t1 = time.perf_counter()
         logits = self.generator(xt)

@@ -9,7 +9,7 @@ from pathlib import Path
 import yaml
 from omegaconf import DictConfig
 
-from ..config import compose_config, strip_overrides
+from ..config import compose_config, strip_overrides, to_dict
 from ..jsonio import write_json
 from ..report.table import write_report
 
@@ -36,14 +36,14 @@ def slug(name: str) -> str:
     return re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
 
 
-def _ensure_test_data(suite: dict, data_dir: Path) -> Path:
+def _ensure_test_data(suite: dict, data_dir: Path, sim_cfg: dict) -> Path:
     from ..sim import SimConfig, simulate_dataset
 
     t = suite["test_data"]
     root = Path(t["root"]) if Path(t["root"]).is_absolute() else data_dir / t["root"]
     if not (root / "dataset.json").exists():
         sim = t["simulate"]
-        simulate_dataset(root, SimConfig(), n_sweeps=int(sim["n_sweeps"]), frames_per_sweep=int(sim["frames_per_sweep"]),
+        simulate_dataset(root, SimConfig.from_dict(sim_cfg), n_sweeps=int(sim["n_sweeps"]), frames_per_sweep=int(sim["frames_per_sweep"]),
                          image_size=tuple(sim["image_size"]), seed=int(sim["seed"]), mode=sim.get("mode", "insertion"))
     return root
 
@@ -59,7 +59,7 @@ def ablate(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
     user = strip_overrides(task_overrides, ABLATE_KEYS)
     suite = load_suite(str(cfg.suite))
     out = Path(cfg.paths.output_dir)
-    test_root = _ensure_test_data(suite, Path(cfg.paths.data_dir))
+    test_root = _ensure_test_data(suite, Path(cfg.paths.data_dir), to_dict(cfg.get("sim")))
     only = set(cfg.get("only") or [])
     done, skipped = [], []
     for row in suite["runs"]:

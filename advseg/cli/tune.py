@@ -7,7 +7,6 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from ..config import check_number, compose_config, strip_overrides, to_dict
-from .entry import BadInput
 from ..tune.study import (
     make_pruner,
     make_sampler,
@@ -17,6 +16,7 @@ from ..tune.study import (
     storage_for,
     write_report,
 )
+from .entry import BadInput
 
 # Keys of tune.yaml that are not training overrides.
 TUNE_KEYS = ("n_trials", "study_name", "storage", "sampler", "pruner", "worker_id", "timeout_s", "create_only",

@@ -18,7 +18,6 @@ import torch.nn as nn
 from pytorch_grad_cam import GradCAM
 from pytorch_grad_cam.utils.model_targets import SemanticSegmentationTarget
 
-from ..data.datamodule import normalise
 from ..inference import Segmenter
 
 
@@ -56,10 +55,7 @@ def gradcam_frame(seg: Segmenter, image: np.ndarray, gt: np.ndarray | None, laye
     """Grad-CAM of one native frame for the segmenter's predicted needle."""
     model = seg.generator
     layer = get_layer(model, layer_name or default_target_layer(model))
-    x = normalise(image, seg.normalisation)
-    p = seg.letterbox.params(x.shape)
-    x = seg.letterbox.pad(seg.letterbox.resize(x, p), p)
-    xt = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None, None].to(seg.device)
+    xt, p = seg.prepare(image)
     with torch.no_grad():
         prob_net = torch.sigmoid(model(xt))[0, 0].cpu().numpy()
     pred_net = (prob_net > seg.threshold).astype(np.float32)

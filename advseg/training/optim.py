@@ -37,7 +37,7 @@ def build_optimizer(node: dict[str, Any], params: Iterable[torch.nn.Parameter], 
         raise ConfigError(f"{key}._target_={node['_target_']}: not a torch.optim optimizer")
     kwargs = {k: v for k, v in node.items() if not k.startswith("_")}
     try:
-        return instantiate({"_target_": node["_target_"], "_partial_": True, **kwargs})(params)
+        return instantiate({"_target_": node["_target_"], "_partial_": True, "_convert_": "all", **kwargs})(params)
     except Exception as e:
         raise ConfigError(f"{key}: {cls.__name__} refused its arguments {kwargs} ({e})") from None
 
@@ -55,7 +55,7 @@ def build_scheduler(node: dict[str, Any] | None, opt: torch.optim.Optimizer, epo
         kwargs.setdefault("max_lr", [g["lr"] for g in opt.param_groups])
         kwargs.setdefault("total_steps", max(int(epochs) * int(steps_per_epoch), 1))
     try:
-        return instantiate({"_target_": node["_target_"], "_partial_": True, **kwargs})(opt)
+        return instantiate({"_target_": node["_target_"], "_partial_": True, "_convert_": "all", **kwargs})(opt)
     except Exception as e:
         raise ConfigError(f"{key}: {cls.__name__} refused its arguments {kwargs} ({e})") from None
 

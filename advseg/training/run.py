@@ -238,4 +238,5 @@ def train(cfg: DictConfig, overrides: list[str] | None = None, extra_callbacks: 
     metrics = json.loads((out / "metrics.json").read_text())
     meta["train_seconds"] = metrics["train_seconds"]
     write_json(meta_path, meta)
-    return float(metrics["best"]["value"])
+    best = metrics["best"]["value"]
+    return float(best) if best is not None else float("nan")  # null in strict JSON: no validation ran

@@ -2,5 +2,6 @@
 defaults:
   - sim
   - _self_
+source: folder   # a real dataset: it must exist with dataset.json; nothing is simulated into it
 root: ???
 simulate: null

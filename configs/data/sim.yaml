@@ -1,4 +1,5 @@
 # Built-in simulated data (the default everywhere). The folder is simulated when missing.
+source: sim              # simulated into root when missing; data=folder never simulates
 root: ${paths.data_dir}/sim-${data.simulate.mode}-${data.simulate.n_sweeps}x${data.simulate.frames_per_sweep}-${data.simulate.image_size[0]}x${data.simulate.image_size[1]}-seed${data.simulate.seed}
 test_root: null
 image_size: [256, 256]   # network input (rows, cols), aspect ratio kept, then padded to `multiple`

@@ -1,0 +1,72 @@
+"""Structured configs and ``_target_`` instantiation: optimizers, schedulers, callbacks, loggers."""
+
+import pytest
+import torch
+from conftest import compose_cfg, tiny_train_overrides
+from hydra.errors import ConfigCompositionException
+
+from advseg.config import ConfigError
+from advseg.training.optim import build_optimizer, build_scheduler
+from advseg.training.run import build_callbacks, train
+
+
+def _params():
+    return [torch.nn.Parameter(torch.zeros(3))]
+
+
+def test_any_torch_optimizer_by_target():
+    opt = build_optimizer({"_target_": "torch.optim.AdamW", "lr": 1e-3, "weight_decay": 0.01}, _params(), "optim.x")
+    assert isinstance(opt, torch.optim.AdamW) and opt.param_groups[0]["weight_decay"] == 0.01
+    with pytest.raises(ConfigError, match="optim.x._target_=torch.optim.Nope"):
+        build_optimizer({"_target_": "torch.optim.Nope", "lr": 1e-3}, _params(), "optim.x")
+    with pytest.raises(ConfigError, match="not a torch.optim optimizer"):
+        build_optimizer({"_target_": "torch.nn.Linear"}, _params(), "optim.x")
+
+
+def test_scheduler_defaults_follow_the_phase():
+    opt = torch.optim.SGD(_params(), lr=1.0)
+    cos = build_scheduler({"_target_": "torch.optim.lr_scheduler.CosineAnnealingLR"}, opt, 4, 10, "s")
+    assert cos.T_max == 4
+    for _ in range(4):
+        opt.step()
+        cos.step()
+    assert opt.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)  # annealed to eta_min over the phase
+    opt = torch.optim.SGD(_params(), lr=0.1)
+    one = build_scheduler({"_target_": "torch.optim.lr_scheduler.OneCycleLR"}, opt, 3, 5, "s")
+    assert one.total_steps == 15
+    const = build_scheduler(None, opt, 3, 5, "s")
+    const.step()
+    assert isinstance(const, torch.optim.lr_scheduler.LambdaLR)
+
+
+def test_callbacks_group_instantiates_each_node():
+    cfg = compose_cfg("train", ["callbacks=[early_stopping,lr_monitor]", "monitor=val/dice"])
+    cbs = build_callbacks(cfg)
+    from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor
+
+    assert [type(c) for c in cbs] == [EarlyStopping, LearningRateMonitor]
+    assert cbs[0].monitor == "val/dice"
+
+
+def test_structured_configs_type_check_overrides():
+    with pytest.raises(ConfigCompositionException):
+        compose_cfg("reposition", ["noise.tracking_mm=abc"])
+    with pytest.raises(ConfigCompositionException):
+        compose_cfg("train", ["sim.needle.no_such_field=1"])
+    cfg = compose_cfg("reposition", ["noise.tracking_mm=0.5", "search.step_mm=1"])
+    assert cfg.noise.tracking_mm == 0.5 and cfg.search.step_mm == 1.0 and cfg.noise.calibration_mm == 0.2
+
+
+def test_adamw_onecycle_and_csv_logger_train(sim_dataset, tmp_path):
+    out = tmp_path / "run"
+    cfg = compose_cfg("train", tiny_train_overrides(out, sim_dataset) + [
+        "debug=fast", "optim.supervised._target_=torch.optim.AdamW", "optim.generator._target_=torch.optim.AdamW",
+        "scheduler=onecycle", "logger=csv"])
+    train(cfg)
+    ckpt = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    assert ckpt["hyper_parameters"]["optim"]["supervised"]["_target_"] == "torch.optim.AdamW"
+    groups = [st["param_groups"][0] for st in ckpt["optimizer_states"]]
+    assert [g["decoupled_weight_decay"] for g in groups] == [True, True, False]  # AdamW, AdamW, Adam (D)
+    assert ckpt["lr_schedulers"][0]["total_steps"] == 1  # one batch x one epoch of phase 1
+    text = (out / "csv" / "metrics.csv").read_text()
+    assert "val/iou" in text.splitlines()[0]

@@ -1,0 +1,301 @@
+"""Fault injection: bad input never trains, never overwrites, never prints a traceback, never runs code.
+
+Each case asserts the exit status (2 for bad input), that the one line names the key, file or value,
+and, where a run or dataset already exists, that none of its files changed (checksums).
+"""
+
+import hashlib
+import json
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import compose_cfg, tiny_train_overrides
+
+from advseg.config import ConfigError
+from advseg.data.check import check_dataset
+from advseg.data.format import DatasetError
+from advseg.training.module import AdvSegModule, NonFiniteLossError
+from advseg.training.run import train
+from advseg.training.validate import validate_train_config
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "NO_ALBUMENTATIONS_UPDATE": "1", "PYTHONPATH": str(ROOT)}
+
+
+def run(script: str, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / f"{script}.py"), *args], capture_output=True,
+                          text=True, env=ENV, cwd=cwd, timeout=300)
+
+
+def checksums(folder: Path) -> dict[str, str]:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def assert_one_line(proc: subprocess.CompletedProcess, *needles: str) -> None:
+    err = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert len(err) == 1 and err[0].startswith("error: "), proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    for n in needles:
+        assert n in err[0], err[0]
+
+
+# -- data is simulated only where the user asked for it ------------------------------------------
+def test_mistyped_data_folder_is_not_simulated(tmp_path):
+    typo = tmp_path / "typo_folder"
+    proc = run("train", "experiment=quickstart", "data=folder", f"data.root={typo}", f"paths.output_dir={tmp_path / 'r'}")
+    assert_one_line(proc, f"data.root={typo}", "no such folder")
+    assert not typo.exists()
+
+
+def test_folder_without_dataset_json_says_how_to_write_one(tmp_path):
+    root = tmp_path / "mine"
+    (root / "images").mkdir(parents=True)
+    (root / "images" / "a.png").write_bytes(b"x")
+    before = checksums(root)
+    proc = run("train", "data=folder", f"data.root={root}", f"paths.output_dir={tmp_path / 'r'}")
+    assert_one_line(proc, "no dataset.json", "write_template=true")
+    assert "overwrite" not in proc.stderr and checksums(root) == before
+    proc = run("check_data", f"root={root}", "write_template=true")
+    assert proc.returncode == 0 and json.loads((root / "dataset.json").read_text())["pixel_spacing_mm"] == [0.0, 0.0]
+    proc = run("check_data", f"root={root}", "write_template=true")  # never over an existing file
+    assert_one_line(proc, "already exists")
+
+
+# -- resumes ----------------------------------------------------------------------------------------
+def test_resume_with_a_conflicting_override_leaves_the_run_byte_identical(tiny_run):
+    before = checksums(tiny_run)
+    last = tiny_run / "checkpoints" / "last.ckpt"
+    for conflict in ("generator=unetplusplus", "data.image_size=[96,96]", "seed=9"):
+        proc = run("train", f"paths.output_dir={tiny_run}", f"ckpt_path={last}", conflict)
+        assert_one_line(proc, f"ckpt_path={last}", conflict.split("=")[0])
+        assert checksums(tiny_run) == before
+
+
+def test_resume_with_missing_overrides_uses_the_runs_own_config(tiny_run, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(tiny_run, copy)
+    saved = (copy / "config.yaml").read_text()
+    cfg = compose_cfg("train", [f"paths.output_dir={copy}", f"ckpt_path={copy / 'checkpoints' / 'last.ckpt'}"])
+    train(cfg, overrides=[f"paths.output_dir={copy}", f"ckpt_path={copy / 'checkpoints' / 'last.ckpt'}"])
+    assert (copy / "config.yaml").read_text() == saved  # not rewritten with defaults (unetplusplus, 16 sweeps)
+    assert (copy / "splits.json").read_bytes() == (tiny_run / "splits.json").read_bytes()
+    meta = json.loads((copy / "meta.json").read_text())
+    assert len(meta["resumes"]) == 1
+
+
+def test_training_into_a_finished_run_is_refused(tiny_run):
+    before = checksums(tiny_run)
+    proc = run("train", f"paths.output_dir={tiny_run}", "experiment=quickstart")
+    assert_one_line(proc, f"paths.output_dir={tiny_run}", "ckpt_path=")
+    assert checksums(tiny_run) == before
+
+
+# -- nonsense settings --------------------------------------------------------------------------
+@pytest.mark.parametrize("override,key", [
+    ("loss.terms.dice.weight=-1", "loss.terms.dice.weight"),
+    ("data.image_size=[0,0]", "data.image_size"),
+    ("data.image_size=[-64,-64]", "data.image_size"),
+    ("data.image_size=[64]", "data.image_size"),
+    ("phases.supervised_epochs=-1", "phases.supervised_epochs"),
+    ("phases.adversarial_epochs=-5", "phases.adversarial_epochs"),
+    ("monitor=val/bogus", "monitor"),
+    ("data.batch_size=0", "data.batch_size"),
+    ("optim.generator.lr=0", "optim.generator.lr"),
+])
+def test_nonsense_settings_are_refused_naming_the_key(override, key):
+    cfg = compose_cfg("train", ["experiment=quickstart", override])
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        validate_train_config(cfg)
+
+
+def test_nonsense_setting_on_the_command_line_exits_2_before_any_work(tmp_path):
+    proc = run("train", "experiment=quickstart", "data.image_size=[64]", f"paths.output_dir={tmp_path / 'r'}")
+    assert_one_line(proc, "data.image_size=[64]")
+    proc = run("train", "optim.supervised.lr=abc")
+    assert_one_line(proc, "optim.supervised.lr")
+    proc = run("tune", "n_trials=-1", f"paths.output_dir={tmp_path / 't'}")
+    assert_one_line(proc, "n_trials=-1")
+
+
+@pytest.mark.parametrize("spacing", ["Infinity", "true", "[1, true]", "[0.1, -0.1]"])
+def test_non_finite_or_boolean_spacing_is_named(sim_dataset, tmp_path, spacing):
+    root = tmp_path / "ds"
+    shutil.copytree(sim_dataset, root)
+    raw = json.loads((root / "dataset.json").read_text())
+    text = json.dumps(raw).replace(json.dumps(raw["pixel_spacing_mm"]), spacing if spacing.startswith("[")
+                                   else f"[{spacing}, {spacing}]")
+    (root / "dataset.json").write_text(text)
+    rep = check_dataset(root)
+    assert not rep.ok and any("pixel_spacing_mm" in p and "dataset.json" in p for p in rep.problems)
+
+
+# -- checkpoints --------------------------------------------------------------------------------
+class _RunsCode:
+    def __reduce__(self):
+        return (os.system, (f"touch {MARKER}",))
+
+
+MARKER = Path("/tmp/advseg_pwned_marker")
+
+
+def test_bad_checkpoints_are_one_line_and_a_crafted_pickle_runs_nothing(tiny_run, sim_dataset, tmp_path):
+    good = tiny_run / "checkpoints" / "best.ckpt"
+    MARKER.unlink(missing_ok=True)
+    cases = {
+        "empty.ckpt": b"",
+        "text.ckpt": b"this is not a checkpoint\n",
+        "truncated.ckpt": good.read_bytes()[:4096],
+    }
+    for name, data in cases.items():
+        (tmp_path / name).write_bytes(data)
+    torch.save({"hyper_parameters": {"generator": {"arch": "unet", "encoder": "resnet18"}},
+                "state_dict": torch.load(good, map_location="cpu", weights_only=True)["state_dict"]},
+               tmp_path / "wrong_arch.ckpt")
+    with open(tmp_path / "crafted.ckpt", "wb") as f:
+        pickle.dump({"state_dict": _RunsCode()}, f)
+    for name in [*cases, "wrong_arch.ckpt", "crafted.ckpt"]:
+        proc = run("eval", f"ckpt_path={tmp_path / name}", f"data.root={sim_dataset}",
+                   f"paths.output_dir={tmp_path / 'ev'}")
+        assert_one_line(proc, str(tmp_path / name))
+    assert not MARKER.exists()
+    proc = run("eval", f"ckpt_path={tiny_run}", f"data.root={sim_dataset}", f"paths.output_dir={tmp_path / 'ev'}")
+    assert_one_line(proc, "is a folder")
+    proc = run("train", f"init_ckpt={tmp_path / 'crafted.ckpt'}", f"paths.output_dir={tmp_path / 'r'}")
+    assert_one_line(proc, "init_ckpt=", "refused")
+    assert not MARKER.exists()
+
+
+# -- other verbs --------------------------------------------------------------------------------
+def test_bad_storage_urls_are_one_line(tmp_path):
+    for url in ("notaurl", f"sqlite:///{tmp_path}/no/such/dir/x.db"):
+        proc = run("tune", "experiment=quickstart", f"storage={url}", f"paths.output_dir={tmp_path / 't'}")
+        assert_one_line(proc, f"storage={url}")
+
+
+def test_check_data_without_root_or_with_an_unwritable_report(sim_dataset, tmp_path):
+    assert_one_line(run("check_data"), "root")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    (ro / "report.json").mkdir()  # a folder where the report file should go: unwritable as a file
+    assert_one_line(run("check_data", f"root={sim_dataset}", f"report={ro / 'report.json'}"), "report.json")
+
+
+def test_non_finite_loss_names_the_first_bad_term_and_says_no_checkpoint_exists(sim_dataset, tmp_path, monkeypatch):
+    original = AdvSegModule.training_step
+
+    def poisoned(self, batch, batch_idx):
+        return original(self, dict(batch, image=batch["image"] * float("nan")), batch_idx)
+
+    monkeypatch.setattr(AdvSegModule, "training_step", poisoned)
+    cfg = compose_cfg("train", tiny_train_overrides(tmp_path / "nan", sim_dataset) + ["debug=fast"])
+    with pytest.raises(NonFiniteLossError) as e:
+        train(cfg)
+    assert "'total'" not in str(e.value) and "no checkpoint was saved yet" in str(e.value)
+
+
+def test_ctrl_c_exits_130_and_says_where_the_checkpoint_is(sim_dataset, tmp_path, monkeypatch, capsys):
+    from advseg.cli.entry import run_verb
+
+    original = AdvSegModule.training_step
+
+    def interrupted(self, batch, batch_idx):
+        if self.current_epoch == 1:
+            raise KeyboardInterrupt
+        return original(self, batch, batch_idx)
+
+    monkeypatch.setattr(AdvSegModule, "training_step", interrupted)
+    out = tmp_path / "int"
+    cfg = compose_cfg("train", tiny_train_overrides(out, sim_dataset) + ["debug=fast"])
+    with pytest.raises(SystemExit) as e:
+        run_verb("advseg.training.run:train", cfg)
+    assert e.value.code == 130
+    assert f"{out / 'checkpoints' / 'last.ckpt'}" in capsys.readouterr().err
+
+
+# -- checker and loader agree ---------------------------------------------------------------------
+def test_upper_case_png_loads_in_training_and_evaluation(sim_dataset, tmp_path):
+    from advseg.data.datamodule import NeedleDataModule
+
+    root = tmp_path / "upper"
+    shutil.copytree(sim_dataset, root)
+    for p in [*root.glob("images/*.png"), *root.glob("masks/*.png")]:
+        p.rename(p.with_suffix(".PNG"))
+    assert check_dataset(root).ok
+    dm = NeedleDataModule(root, image_size=(64, 64), batch_size=4)
+    dm.setup("fit")
+    assert dm.datasets["train"][0]["image"].shape == (1, 64, 64)
+
+
+def test_a_resize_that_removes_the_needle_is_refused(tmp_path):
+    from advseg.data.datamodule import NeedleDataModule
+    from advseg.data.format import write_dataset
+
+    class Fr:
+        def __init__(self, k):
+            self.image = np.full((64, 2000), 60, np.uint8)
+            self.mask = np.zeros((64, 2000), bool)
+            self.mask[30, 100 + 10 * k: 400 + 10 * k] = True  # one pixel thick: gone at 64 / 2000 scale
+            self.record = {"sweep": f"s{k % 3}", "frame": k}
+
+    write_dataset(tmp_path / "wide", ((f"f{k}", Fr(k)) for k in range(9)), {"pixel_spacing_mm": [0.1, 0.1]})
+    dm = NeedleDataModule(tmp_path / "wide", image_size=(64, 64), batch_size=2)
+    dm.setup("fit")
+    with pytest.raises(ValueError, match=r"data\.image_size=\[64, 64\]: the resize removes the whole needle mask"):
+        dm.check_resize()
+
+
+def test_last_batch_of_one_is_dropped_in_training(sim_dataset):
+    from advseg.data.datamodule import NeedleDataModule
+
+    dm = NeedleDataModule(sim_dataset, image_size=(64, 64), batch_size=5)
+    dm.setup("fit")
+    n = len(dm.datasets["train"])
+    loader = dm.train_dataloader()
+    assert (n % 5 == 1) == loader.drop_last
+    dm.batch_size = n - 1  # n = k (n-1) + 1 for k = 1: a last batch of one
+    assert dm.train_dataloader().drop_last and len(dm.train_dataloader()) == 1
+
+
+def test_metrics_json_is_strict(tiny_run, sim_dataset, tmp_path):
+    from advseg.evaluation import evaluate
+
+    ev = tmp_path / "ev"
+    evaluate(compose_cfg("eval", [f"ckpt_path={tiny_run / 'checkpoints' / 'best.ckpt'}", f"data.root={sim_dataset}",
+                                  f"paths.output_dir={ev}", "n_overlays=0"]))
+
+    def refuse(c):
+        raise AssertionError(f"non-standard JSON constant {c}")
+
+    json.loads((ev / "metrics.json").read_text(), parse_constant=refuse)
+    json.loads((tiny_run / "metrics.json").read_text(), parse_constant=refuse)
+
+
+def test_staging_folders_of_a_killed_writer_are_removed(tmp_path):
+    from advseg.sim import SimConfig, simulate_dataset
+
+    out = tmp_path / "ds"
+    (out / ".staging-deadbeef" / "images").mkdir(parents=True)
+    simulate_dataset(out, SimConfig(), n_sweeps=2, frames_per_sweep=1, image_size=(32, 32), seed=0)
+    assert not list(out.glob(".staging-*")) and (out / "dataset.json").exists()
+
+
+def test_a_study_whose_trials_all_failed_exits_non_zero(sim_dataset, tmp_path):
+    proc = run("tune", "hparams_search=paper", "n_trials=1", f"paths.output_dir={tmp_path / 't'}",
+               *tiny_train_overrides(tmp_path / "unused", sim_dataset)[1:], "debug=fast", "phases.supervised_epochs=-1")
+    assert proc.returncode == 2 and "all 1 trials failed" in proc.stderr, proc.stderr[-2000:]
+
+
+def test_dataset_errors_name_the_file():
+    with pytest.raises(DatasetError, match="no such folder"):
+        from advseg.data.format import require_dataset
+
+        require_dataset(Path("/nonexistent/advseg"))
