@@ -10,7 +10,7 @@ import logging
 import sys
 from typing import Any
 
-from ..config import CONFIG_DIR, ConfigError
+from ..config import CONFIG_DIR
 
 # Modules whose dataclasses are registered as structured configs (imported before composing).
 SCHEMA_MODULES = ("advseg.sim.config", "advseg.needle", "advseg.robot.trial")
@@ -30,13 +30,10 @@ def bad_input_types() -> tuple[type[BaseException], ...]:
     """The exceptions that mean bad input (a file, key, URL, checkpoint or value), not a bug."""
     from omegaconf.errors import OmegaConfBaseException
 
-    from ..checkpoint import CheckpointError
-    from ..data.format import DatasetError
     from ..training.module import NonFiniteLossError
 
-    return (BadInput, ConfigError, DatasetError, CheckpointError, NonFiniteLossError, OmegaConfBaseException,
-            ValueError, FileNotFoundError, FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError,
-            KeyError, OSError)
+    # ValueError covers ConfigError, DatasetError and CheckpointError; OSError every file error.
+    return (BadInput, NonFiniteLossError, OmegaConfBaseException, ValueError, KeyError, OSError)
 
 
 def one_line(e: BaseException) -> str:

@@ -158,7 +158,7 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     given = to_dict(cfg)
     keys = _override_keys(overrides)
     checked = list(PROTECTED) if "experiment" in keys else [k for k in keys if _protected(k)]
-    diffs = protected_differences(to_dict(saved), given, sorted({k if _protected(k) else "" for k in checked} - {""}))
+    diffs = protected_differences(to_dict(saved), given, sorted(set(checked)))
     if diffs:
         raise ConfigError(f"ckpt_path={cfg.ckpt_path}: the resume would change the run in {out} "
                           f"({'; '.join(diffs)}); drop these overrides or train into a new paths.output_dir")
