@@ -53,8 +53,12 @@ def module_config(arch: str, encoder: str, phase1: int, phase2: int) -> dict:
         discriminator={},
         loss={"terms": {"dice": {"weight": 1.0}, "contextual": {"weight": 0.001, "vgg_weights": None,
                                                                  "layers": ["relu2_2"]}, "adversarial": {"weight": 0.1}}},
-        optim={"supervised": {"lr": 1e-4}, "generator": {"lr": 5e-5, "step_size": 8},
-               "discriminator": {"lr": 1e-5, "step_size": 8}},
+        optim={"supervised": {"_target_": "torch.optim.Adam", "lr": 1e-4, "betas": [0.5, 0.999]},
+               "generator": {"_target_": "torch.optim.Adam", "lr": 5e-5, "betas": [0.5, 0.999]},
+               "discriminator": {"_target_": "torch.optim.Adam", "lr": 1e-5, "betas": [0.5, 0.999]}},
+        scheduler={"supervised": None,
+                   "generator": {"_target_": "torch.optim.lr_scheduler.StepLR", "step_size": 8, "gamma": 0.5},
+                   "discriminator": {"_target_": "torch.optim.lr_scheduler.StepLR", "step_size": 8, "gamma": 0.5}},
         phases={"supervised_epochs": phase1, "adversarial_epochs": phase2},
     )
 
