@@ -11,6 +11,7 @@ import torch
 import torch.nn as nn
 
 from .checkpoint import load_state_into, load_training_checkpoint
+from .data.crop import CROP_MODES, CropBox, find_imaging_region
 from .data.datamodule import normalise
 from .data.letterbox import Letterbox, LetterboxParams
 from .models import build_generator
@@ -23,20 +24,26 @@ class Prediction:
     pre_ms: float
     net_ms: float
     post_ms: float
+    crop: CropBox  # the part of the frame the network saw (the whole frame without crop=auto)
 
 
 class Segmenter:
-    """Normalise -> letterbox -> generator -> sigmoid -> back to the native grid -> threshold."""
+    """[Crop to the imaging field] -> normalise -> letterbox -> generator -> sigmoid -> back to the
+    native grid -> threshold. With ``crop="auto"`` the result is placed back into the full frame."""
 
     def __init__(self, generator: nn.Module, letterbox: Letterbox, normalisation: str = "minmax",
-                 threshold: float = 0.5, device: str = "cpu"):
+                 threshold: float = 0.5, device: str = "cpu", crop: str = "none"):
+        if crop not in CROP_MODES:
+            raise ValueError(f"crop={crop!r}: must be one of {list(CROP_MODES)}")
         self.generator = generator.to(device).eval()
         self.letterbox, self.normalisation, self.threshold = letterbox, normalisation, float(threshold)
+        self.crop = crop
         self.device = torch.device(device)
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str = "cpu", threshold: float | None = None) -> "Segmenter":
-        """Rebuild the generator and its pre-processing from an AdvSeg training checkpoint."""
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
+                        crop: str | None = None) -> "Segmenter":
+        """Rebuild the generator and its pre-processing from an AdvSeg training checkpoint (``crop``: the run's by default)."""
         ckpt = load_training_checkpoint(path)
         hp = ckpt["hyper_parameters"]
         gen_cfg = dict(hp["generator"], encoder_weights=None)  # the checkpoint holds the weights
@@ -47,7 +54,7 @@ class Segmenter:
         size = pre.get("image_size")
         lb = Letterbox(tuple(size) if size else None, int(pre.get("multiple", 32)))
         thr = threshold if threshold is not None else (hp.get("val") or {}).get("threshold", 0.5)
-        return cls(generator, lb, pre.get("normalisation", "minmax"), thr, device)
+        return cls(generator, lb, pre.get("normalisation", "minmax"), thr, device, crop or pre.get("crop") or "none")
 
     def _sync(self) -> None:
         if self.device.type == "cuda":
@@ -64,14 +71,15 @@ class Segmenter:
     def predict(self, image: np.ndarray) -> Prediction:
         """Segment one native grayscale frame (uint8 or uint16)."""
         t0 = time.perf_counter()
-        xt, p = self.prepare(image)
+        box = find_imaging_region(image) if self.crop == "auto" else CropBox.whole(image.shape)
+        xt, p = self.prepare(box.crop(image))
         self._sync()
         t1 = time.perf_counter()
         logits = self.generator(xt)
         self._sync()
         t2 = time.perf_counter()
         prob = torch.sigmoid(logits)[0, 0].float().cpu().numpy()
-        prob = self.letterbox.to_native(prob, p, nearest=False)
+        prob = box.uncrop(self.letterbox.to_native(prob, p, nearest=False).astype(np.float32))
         mask = prob > self.threshold
         t3 = time.perf_counter()
-        return Prediction(prob, mask, 1000 * (t1 - t0), 1000 * (t2 - t1), 1000 * (t3 - t2))
+        return Prediction(prob, mask, 1000 * (t1 - t0), 1000 * (t2 - t1), 1000 * (t3 - t2), box)

@@ -96,3 +96,9 @@ class ImageGrid:
     def in_view(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
         row, col = self.to_pixel(x, z)
         return (row >= -0.5) & (row <= self.rows - 0.5) & (col >= -0.5) & (col <= self.cols - 0.5)
+
+
+def misaligned_pose(misalign_deg: float, offset_mm: float, T_ref: np.ndarray | None = None) -> np.ndarray:
+    """Probe pose after a shift along its short axis then a rotation about its centre line."""
+    T_ref = np.eye(4) if T_ref is None else T_ref
+    return compose(T_ref, translation(y=offset_mm), rot_z(misalign_deg))

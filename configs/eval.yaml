@@ -15,6 +15,7 @@ data:
   splits_file: null   # default: splits.json of the checkpoint's run folder
 threshold: null       # null: the run's validation threshold
 device: cpu
+crop: null            # null: the run's data.crop; auto: segment only the imaging field of screen captures
 n_overlays: 8         # image | truth | prediction PNGs with the fitted needles
 continuity_threshold: 0.7
 

@@ -12,6 +12,7 @@ frames_per_sweep: 20
 image_size: [657, 671]   # rows x cols (the paper's); pixel spacing scales to keep 50 x 51.3 mm
 seed: 0
 mode: insertion          # insertion | transverse | both
+composite_fraction: 0.0  # share of sweeps that are composites on real needle-free frames (sim.background.*)
 name: advseg-sim
 overwrite: false
 check: true              # run the dataset checker and print its summary afterwards

@@ -37,14 +37,12 @@ def slug(name: str) -> str:
 
 
 def _ensure_test_data(suite: dict, data_dir: Path, sim_cfg: dict) -> Path:
-    from ..sim import SimConfig, simulate_dataset
+    from ..sim import SimConfig, simulate_spec
 
     t = suite["test_data"]
     root = Path(t["root"]) if Path(t["root"]).is_absolute() else data_dir / t["root"]
     if not (root / "dataset.json").exists():
-        sim = t["simulate"]
-        simulate_dataset(root, SimConfig.from_dict(sim_cfg), n_sweeps=int(sim["n_sweeps"]), frames_per_sweep=int(sim["frames_per_sweep"]),
-                         image_size=tuple(sim["image_size"]), seed=int(sim["seed"]), mode=sim.get("mode", "insertion"))
+        simulate_spec(root, SimConfig.from_dict(sim_cfg), t["simulate"])
     return root
 
 

@@ -9,7 +9,7 @@ from omegaconf import DictConfig
 
 from ..config import compose_config, select, to_dict
 from ..evaluation import evaluate
-from ..sim import SimConfig, simulate_dataset
+from ..sim import SimConfig, simulate_spec
 from ..training.run import train
 
 
@@ -29,12 +29,14 @@ def demo(cfg: DictConfig) -> dict:
         train(cfg)
     spec, held = to_dict(cfg.data.simulate), to_dict(cfg.heldout)
     size = list(spec["image_size"])
+    frac = float(spec.get("composite_fraction", 0.0))
     root = Path(cfg.paths.data_dir) / (f"sim-heldout-{spec['mode']}-{held['n_sweeps']}x{held['frames_per_sweep']}-"
-                                       f"{size[0]}x{size[1]}-seed{held['seed']}")
+                                       f"{size[0]}x{size[1]}-composite{frac}-seed{held['seed']}")
     if not (root / "dataset.json").exists():
-        simulate_dataset(root, SimConfig.from_dict(to_dict(cfg.sim)), n_sweeps=int(held["n_sweeps"]),
-                         frames_per_sweep=int(held["frames_per_sweep"]), image_size=tuple(size),
-                         seed=int(held["seed"]), mode=str(spec["mode"]))
+        # Composites here use the library's held-out backgrounds: real frames training never saw.
+        sim = SimConfig.from_dict(to_dict(cfg.sim))
+        sim.background.split = "held_out"
+        simulate_spec(root, sim, {**spec, **held, "image_size": size})
     best = out / "checkpoints" / "best.ckpt"
     ev_dir = out / "eval_heldout"
     summary = evaluate(compose_config("eval", [f"ckpt_path={best}", f"data.root={root}", f"paths.output_dir={ev_dir}",

@@ -27,6 +27,7 @@ def simulate(cfg: DictConfig) -> Path:
         mode=str(cfg.mode),
         name=str(cfg.name),
         overwrite=bool(cfg.overwrite),
+        composite_fraction=float(cfg.get("composite_fraction", 0.0)),
     )
     if cfg.get("check", True):
         rep = check_dataset(out)

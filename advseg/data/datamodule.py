@@ -12,6 +12,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from .augment import build_augmentation
 from .check import check_dataset
+from .crop import find_imaging_region
 from .format import (
     IMAGE_DIR,
     MASK_DIR,
@@ -86,7 +87,8 @@ class EpochSampler(Sampler[int]):
 class NeedleDataset(Dataset):
     """Frames of one split: ``{"image": 1xHxW float, "mask": 1xHxW float, "id": str}``.
 
-    Order: read -> normalise -> aspect-preserving resize -> augment (train only) -> pad. A key
+    Order: read -> crop to the imaging field (``crop=auto``) -> normalise -> aspect-preserving
+    resize -> augment (train only) -> pad. A key
     ``epoch * len + index`` (see :class:`EpochSampler`) seeds the augmentation of that item.
     """
 
@@ -98,19 +100,24 @@ class NeedleDataset(Dataset):
         augment=None,
         normalisation: str = "minmax",
         seed: int = 0,
+        crop: str = "none",
     ):
         self.root, self.ids = Path(root), list(ids)
         self.letterbox, self.augment, self.normalisation, self.seed = letterbox, augment, normalisation, int(seed)
+        self.crop = crop
 
     def __len__(self) -> int:
         return len(self.ids)
 
     def load(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """Native-resolution normalised image and boolean mask."""
+        """Native-resolution normalised image and boolean mask (the imaging field only with ``crop=auto``)."""
         fid = self.ids[i]
-        img = normalise(read_png(frame_file(self.root / IMAGE_DIR, fid)), self.normalisation)
+        raw = read_png(frame_file(self.root / IMAGE_DIR, fid))
         mask = read_png(frame_file(self.root / MASK_DIR, fid)) > 0
-        return img, mask
+        if self.crop == "auto":
+            box = find_imaging_region(raw)
+            raw, mask = box.crop(raw), box.crop(mask)
+        return normalise(raw, self.normalisation), mask
 
     def __getitem__(self, key: int) -> dict[str, Any]:
         epoch, i = divmod(int(key), len(self.ids))
@@ -152,6 +159,7 @@ class NeedleDataModule(pl.LightningDataModule):
         splits_out: str | Path | None = None,
         test_root: str | Path | None = None,
         check: bool = True,
+        crop: str = "none",
     ):
         super().__init__()
         self.root = Path(root)
@@ -160,7 +168,7 @@ class NeedleDataModule(pl.LightningDataModule):
         self.batch_size, self.num_workers = int(batch_size), int(num_workers)
         self.split_args = dict(val_fraction=val_fraction, test_fraction=test_fraction, seed=seed, n_folds=n_folds, fold=fold)
         self.augment_spec, self.seed, self.normalisation = augment, seed, normalisation
-        self.splits_file, self.splits_out, self.check = splits_file, splits_out, check
+        self.splits_file, self.splits_out, self.check, self.crop = splits_file, splits_out, check, crop
         self.splits: dict[str, list[str]] | None = None
         self.info: DatasetInfo | None = None
         self.datasets: dict[str, NeedleDataset] = {}
@@ -181,7 +189,8 @@ class NeedleDataModule(pl.LightningDataModule):
         if self.splits_out:
             save_splits(self.splits, self.splits_out, {"root": str(self.root), **self.split_args})
         aug = build_augmentation(self.augment_spec, seed=self.seed)
-        mk = lambda root, ids, a=None: NeedleDataset(root, ids, self.letterbox, a, self.normalisation, self.seed)  # noqa: E731
+        mk = lambda root, ids, a=None: NeedleDataset(root, ids, self.letterbox, a, self.normalisation, self.seed,
+                                                         self.crop)  # noqa: E731
         self.datasets = {
             "train": mk(self.root, self.splits["train"], aug),
             "val": mk(self.root, self.splits["val"]),

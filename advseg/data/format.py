@@ -31,12 +31,12 @@ DATASET_ITEMS = (IMAGE_DIR, MASK_DIR, INFO_FILE, MANIFEST_FILE)
 
 
 class DatasetError(ValueError):
-    """A dataset folder that fails validation; ``problems`` lists every issue with its file."""
+    """A dataset (or background) folder that fails validation; ``problems`` lists every issue with its file."""
 
-    def __init__(self, root: Path, problems: list[str]):
+    def __init__(self, root: Path, problems: list[str], what: str = "dataset"):
         self.root, self.problems = Path(root), list(problems)
         lines = "\n".join(f"  - {p}" for p in self.problems)
-        super().__init__(f"dataset '{root}' has {len(self.problems)} problem(s):\n{lines}")
+        super().__init__(f"{what} '{root}' has {len(self.problems)} problem(s):\n{lines}")
 
 
 @dataclass

@@ -27,6 +27,15 @@ from ..needle import DetectedNeedle, DetectionConfig, find_needle
 from ..needle.metrics import evaluate_frame, format_table, summarise
 
 
+def frame_spacing(record: dict, default: tuple[float, float]) -> tuple[float, float]:
+    """A frame's own pixel spacing from the manifest (composites on real backgrounds), else the dataset's."""
+    try:
+        sp = (float(record["pixel_spacing_row_mm"]), float(record["pixel_spacing_col_mm"]))
+    except (KeyError, TypeError, ValueError):
+        return default
+    return sp if all(math.isfinite(v) and v > 0 for v in sp) else default
+
+
 def select_ids(root: Path, split: str, splits_file: Path | None) -> list[str]:
     ids = sorted(list_stems(root / IMAGE_DIR))
     if split == "all":
@@ -59,7 +68,6 @@ def evaluate(cfg: DictConfig) -> dict:
     root = Path(data["root"])
     rep = check_dataset(root)
     rep.raise_if_failed()
-    spacing = rep.info.pixel_spacing_mm
     needle_cfg = DetectionConfig(**to_dict(cfg.needle))
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -79,7 +87,7 @@ def evaluate(cfg: DictConfig) -> dict:
         from ..inference import Segmenter
 
         segmenter = Segmenter.from_checkpoint(ckpt, device=str(cfg.get("device", "cpu")),
-                                              threshold=cfg.get("threshold"))
+                                              threshold=cfg.get("threshold"), crop=cfg.get("crop"))
     else:
         preds = list_stems(Path(pred_dir))
         missing = [i for i in ids if i not in preds]
@@ -94,6 +102,7 @@ def evaluate(cfg: DictConfig) -> dict:
 
     rows = []
     for k, fid in enumerate(ids):
+        spacing = frame_spacing(manifest.get(fid, {}), rep.info.pixel_spacing_mm)
         image = read_png(frame_file(root / IMAGE_DIR, fid))
         gt = read_png(frame_file(root / MASK_DIR, fid)) > 0
         timing = {"time_ms": math.nan, "pipeline_time_ms": math.nan}
@@ -102,6 +111,8 @@ def evaluate(cfg: DictConfig) -> dict:
             pred = segmenter.predict(image)
             pr_n = find_needle(pred.mask, spacing, needle_cfg)
             timing = {"time_ms": pred.net_ms, "pipeline_time_ms": 1000 * (time.perf_counter() - t0)}
+            if segmenter.crop == "auto":
+                timing["crop"] = f"{pred.crop.top} {pred.crop.left} {pred.crop.height} {pred.crop.width}"
             mask = pred.mask
         else:
             mask = read_png(frame_file(Path(pred_dir), fid))
@@ -126,7 +137,8 @@ def evaluate(cfg: DictConfig) -> dict:
         w.writerows(rows)
     summary = summarise(rows)
     summary["source"] = {"ckpt_path": str(ckpt) if ckpt else None, "predictions_dir": str(pred_dir) if pred_dir else None,
-                         "data_root": str(root), "split": data.get("split", "all"), "pixel_spacing_mm": list(spacing),
+                         "data_root": str(root), "split": data.get("split", "all"),
+                         "pixel_spacing_mm": list(rep.info.pixel_spacing_mm),
                          "needle": to_dict(cfg.needle), "continuity_threshold": t_con}
     write_json(out / "metrics.json", summary)
     print(format_table(summary))

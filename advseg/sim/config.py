@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
-from typing import Any, Sequence
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
@@ -147,6 +147,7 @@ class NeedleSimConfig:
     shadow_factor: Range = field(default_factory=lambda: [0.3, 0.7])
     entry_margin_mm: Range = field(default_factory=lambda: [0.0, 10.0])  # skin entry beyond the footprint
     max_tip_depth_mm: Range = field(default_factory=lambda: [25.0, 45.0])
+    entry_depth_mm: Range = 0.0  # depth at which the needle enters the side of the view (0: at the skin)
 
 
 @dataclass
@@ -169,6 +170,32 @@ class TransverseSweepConfig:
     range_mm: Range = field(default_factory=lambda: [20.0, 40.0])
 
 
+@dataclass
+class BackgroundConfig:
+    """Composite scenes: a real needle-free frame as the tissue, the simulated needle added to it.
+
+    A background's pixel spacing is unknown, so the field's depth (hence the needle's apparent
+    width) and the dynamic range used to undo its log compression are drawn per frame.
+    """
+
+    root: Optional[str] = None  # a folder of needle-free frames; None = the vendored library
+    sources: list[str] = field(default_factory=lambda: ["timtrack_cc0", "usgra_ccby", "dltrack_apache"])
+    split: str = "train"  # library files: train | held_out | all (a user folder: all)
+    crop: str = "auto"  # auto: find the imaging field inside screen captures first; none: use whole frames
+    min_size: int = 64  # smallest usable side (px) of a background's field
+    dynamic_range_db: Range = field(default_factory=lambda: [50.0, 80.0])
+    field_depth_mm: Range = field(default_factory=lambda: [25.0, 60.0])
+    window_scale: Range = field(default_factory=lambda: [0.55, 1.0])  # random sub-window of the field
+    needle_angle_deg: Range = field(default_factory=lambda: [5.0, 60.0])
+    entry_depth_fraction: Range = field(default_factory=lambda: [0.0, 0.6])  # of the field depth
+    needle_gain_db: Range = field(default_factory=lambda: [-10.0, 4.0])  # vs the simulated shaft amplitude
+    out_of_plane_fraction: float = 0.3  # frames whose probe is rotated / shifted off the needle
+    out_of_plane_deg: Range = field(default_factory=lambda: [1.0, 8.0])
+    out_of_plane_mm: Range = field(default_factory=lambda: [0.0, 1.5])
+    no_needle_fraction: float = 0.15  # frames that are the real background only (label 0 everywhere)
+    hard_negative_fraction: float = 0.3  # with a hard-negative mask: needle laid near and parallel to it
+
+
 @config_node("sim")
 @dataclass
 class SimConfig:
@@ -188,6 +215,7 @@ class SimConfig:
     needle: NeedleSimConfig = field(default_factory=NeedleSimConfig)
     insertion: InsertionSweepConfig = field(default_factory=InsertionSweepConfig)
     transverse: TransverseSweepConfig = field(default_factory=TransverseSweepConfig)
+    background: BackgroundConfig = field(default_factory=BackgroundConfig)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> "SimConfig":
@@ -221,6 +249,12 @@ def _is_num(v: Any) -> bool:
 def _check_like(key: str, value: Any, default: Any) -> None:
     """A numeric setting stays numeric: a finite scalar or a ``[lo, hi]`` range with lo <= hi."""
     if isinstance(default, str) or default is None:
+        if value is not None and not isinstance(value, str):
+            raise ConfigError(f"{key}={value!r}: must be a string")
+        return
+    if isinstance(default, list) and all(isinstance(v, str) for v in default):
+        if not (isinstance(value, list) and value and all(isinstance(v, str) for v in value)):
+            raise ConfigError(f"{key}={value!r}: must be a non-empty list of names")
         return
     if _is_num(value):
         return

@@ -352,29 +352,50 @@ class Renderer:
                 rec[f"{name}_row"], rec[f"{name}_col"] = float(r_), float(c_)
         return rec
 
-    def _bmode(self, echo, coherent, scatterers, im: dict, rng: np.random.Generator) -> np.ndarray:
+    def _psf(self, im: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Axial kernel, lateral kernels at the focus and far from it, and each row's share of the far one."""
         g = self.grid
         sz, sx = g.spacing
-        z = g.z_mm()
         k_ax = _gaussian_kernel(im["axial_fwhm_mm"] / 2.355 / sz)
         k_f = _gaussian_kernel(im["lateral_fwhm_focus_mm"] / 2.355 / sx)
         k_w = _gaussian_kernel(im["lateral_fwhm_far_mm"] / 2.355 / sx)
         n = max(len(k_f), len(k_w))
-        k_f, k_w = _pad_to(k_f, n), _pad_to(k_w, n)
-        wide = np.clip(np.abs(z - im["focal_depth_mm"]) / (g.depth_mm / 2), 0, 1)[:, None]
+        wide = np.clip(np.abs(g.z_mm() - im["focal_depth_mm"]) / (g.depth_mm / 2), 0, 1)[:, None]
+        return k_ax, _pad_to(k_f, n), _pad_to(k_w, n), wide
+
+    def blur(self, field: np.ndarray, im: dict) -> np.ndarray:
+        """Separable PSF blur of a real or complex field; the lateral width grows away from the focus."""
+        k_ax, k_f, k_w, wide = self._psf(im)
+
+        def one(part: np.ndarray) -> np.ndarray:
+            b = correlate1d(part, k_ax, axis=0, mode="nearest")
+            return (1 - wide) * correlate1d(b, k_f, axis=1, mode="nearest") + wide * correlate1d(b, k_w, axis=1, mode="nearest")
+
+        if np.iscomplexobj(field):
+            return one(field.real) + 1j * one(field.imag)
+        return one(field)
+
+    def needle_layers(self, nd: SceneNeedle, T_world_probe: np.ndarray, im: dict):
+        """The needle alone: coherent echo (before the PSF), shadow factor, exact mask and record.
+
+        Tissue has unit echo here, so the shadow map is the factor by which the needle darkens the
+        tissue below it (1 elsewhere). Used for composites on real backgrounds.
+        """
+        g = self.grid
+        echo, coherent = np.ones((g.rows, g.cols)), np.zeros((g.rows, g.cols))
+        if nd is None or nd.length <= 0:
+            return coherent, echo, np.zeros((g.rows, g.cols), dtype=bool), {"has_needle": False}
+        shadow, coherent, mask, record = self._needle(nd, invert(T_world_probe), echo, coherent, im, min(g.spacing))
+        return coherent, shadow, mask, record
+
+    def _bmode(self, echo, coherent, scatterers, im: dict, rng: np.random.Generator) -> np.ndarray:
+        g = self.grid
+        z = g.z_mm()
+        k_ax, k_f, k_w, wide = self._psf(im)
         # Speckle power after blurring drops with the kernels' energy: pre-scale it back to unit power.
         lat_energy = ((1 - wide) ** 2) * (k_f @ k_f) + 2 * (1 - wide) * wide * (k_f @ k_w) + wide**2 * (k_w @ k_w)
         norm = 1.0 / np.sqrt((k_ax @ k_ax) * lat_energy)
-
-        field = scatterers * echo * norm + coherent
-        out = np.empty_like(field)
-        for part, dst in ((field.real, "real"), (field.imag, "imag")):
-            b = correlate1d(part, k_ax, axis=0, mode="nearest")
-            b = (1 - wide) * correlate1d(b, k_f, axis=1, mode="nearest") + wide * correlate1d(b, k_w, axis=1, mode="nearest")
-            if dst == "real":
-                out.real = b
-            else:
-                out.imag = b
+        out = self.blur(scatterers * echo * norm + coherent, im)
 
         f_mhz = self.cfg.probe.center_frequency_mhz
         att_db = im["alpha_db_cm_mhz"] * f_mhz * 2.0 * (z / 10.0)

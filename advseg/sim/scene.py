@@ -125,7 +125,8 @@ def sample_needle(rng: np.random.Generator, cfg: SimConfig, side: float) -> Scen
     direction = np.array([-side * np.cos(a), 0.0, np.sin(a)])
     # Longest insertion: tip no deeper than max_tip_depth and not beyond the far edge of the view.
     max_depth = min(draw(rng, n.max_tip_depth_mm), cfg.probe.depth_mm - 2.0)
-    max_len_depth = max_depth / np.sin(a)
+    entry[2] = min(draw(rng, n.entry_depth_mm), max_depth - 2.0) if n.entry_depth_mm else 0.0
+    max_len_depth = (max_depth - entry[2]) / np.sin(a)
     max_len_lateral = (abs(entry[0]) + half_w * 0.85) / np.cos(a)
     gauge = draw_int(rng, n.gauge)
     gauge = min(GAUGE_DIAMETER_MM, key=lambda g: abs(g - gauge))
@@ -215,7 +216,12 @@ def sample_scene(rng: np.random.Generator, cfg: SimConfig, with_needle: bool = T
         start = np.array([rng.uniform(-width / 2, width / 2), rng.normal(0, 0.5), rng.uniform(4.0, depth - 8.0)])
         rods.append(Rod(start, direction, draw(rng, d.length_mm), draw(rng, d.diameter_mm), draw(rng, d.amplitude)))
 
-    el, psf, att, fz, lc = cfg.elevation, cfg.psf, cfg.attenuation, cfg.focal_zone, cfg.log_compression
+    return Scene(layer_db, boundaries, fascia, hypo, rods, needle, sample_imaging(rng, cfg))
+
+
+def sample_imaging(rng: np.random.Generator, cfg: SimConfig) -> dict[str, float]:
+    """Per-sweep imaging settings: beam profile, PSF, attenuation, focal zone, log compression."""
+    el, psf, att, fz, lc, t = cfg.elevation, cfg.psf, cfg.attenuation, cfg.focal_zone, cfg.log_compression, cfg.tissue
     imaging = {
         "elevation_focus_mm": draw(rng, el.focus_depth_mm),
         "beam_width_focus_mm": draw(rng, el.width_at_focus_mm),
@@ -233,4 +239,4 @@ def sample_scene(rng: np.random.Generator, cfg: SimConfig, with_needle: bool = T
         "near_field_clutter": draw(rng, t.near_field_clutter),
     }
     imaging["beam_width_skin_mm"] = max(imaging["beam_width_skin_mm"], imaging["beam_width_focus_mm"] * 1.05)
-    return Scene(layer_db, boundaries, fascia, hypo, rods, needle, imaging)
+    return imaging

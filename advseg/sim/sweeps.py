@@ -15,18 +15,14 @@ from typing import Iterator
 import numpy as np
 
 from ..data.format import write_dataset
-from ..transforms import compose, rot_z, translation
+from ..transforms import compose, misaligned_pose, rot_z, translation
+from .backgrounds import load_backgrounds
 from .config import SimConfig, draw
+from .composite import composite_frame
 from .render import Frame, Renderer
 from .scene import Scene, sample_scene
 
 MODES = ("insertion", "transverse")
-
-
-def misaligned_pose(misalign_deg: float, offset_mm: float, T_ref: np.ndarray | None = None) -> np.ndarray:
-    """Probe pose after a shift along its short axis then a rotation about its centre line."""
-    T_ref = np.eye(4) if T_ref is None else T_ref
-    return compose(T_ref, translation(y=offset_mm), rot_z(misalign_deg))
 
 
 @dataclass
@@ -127,26 +123,43 @@ def simulate_dataset(
     mode: str = "insertion",
     name: str = "advseg-sim",
     overwrite: bool = False,
+    composite_fraction: float = 0.0,
 ) -> Path:
     """Write a dataset in the AdvSeg folder format; the same seed gives identical bytes.
 
     Each sweep draws from its own child of ``SeedSequence(seed)``, so sweep *k* does not depend on
-    how many sweeps are generated. Files are written to a temporary folder and moved into place,
-    so an interrupted run never leaves a half-written dataset.
+    how many sweeps are generated. A share ``composite_fraction`` of the sweeps (spread evenly) are
+    composites: each of their frames is a different real background (``cfg.background``) with its
+    own needle, and no background serves two sweeps while the library lasts. Files are written to
+    a temporary folder and moved into place, so an interrupted run never leaves a half-written dataset.
     """
     rows, cols = (int(v) for v in image_size)
     if rows < 16 or cols < 16:
         raise ValueError(f"image_size must be at least 16 x 16, got {list(image_size)}")
     if n_sweeps < 1 or frames_per_sweep < 1:
         raise ValueError(f"n_sweeps and frames_per_sweep must be >= 1, got {n_sweeps}, {frames_per_sweep}")
+    if not 0.0 <= composite_fraction <= 1.0:
+        raise ValueError(f"composite_fraction must be in [0, 1], got {composite_fraction}")
     renderer = Renderer(cfg, rows, cols)
     modes = sweep_modes(mode, n_sweeps)
     children = np.random.SeedSequence(seed).spawn(n_sweeps)
+    composite = [int((k + 1) * composite_fraction) > int(k * composite_fraction) for k in range(n_sweeps)]
+    backgrounds = load_backgrounds(cfg.background) if any(composite) else []
+    order = np.random.default_rng([seed, 1]).permutation(len(backgrounds)) if backgrounds else []
 
     def frames():
+        j = 0
         for k, (m, child) in enumerate(zip(modes, children)):
             rng = np.random.default_rng(child)
             sweep = f"s{k:04d}"
+            if composite[k]:
+                for i in range(frames_per_sweep):
+                    bg = backgrounds[order[(j * frames_per_sweep + i) % len(backgrounds)]]
+                    fr = composite_frame(bg, cfg, rng, (rows, cols))
+                    fr.record.update(sweep=sweep, frame=i, mode="composite")
+                    yield f"{sweep}_f{i:04d}", fr
+                j += 1
+                continue
             planner = plan_insertion if m == "insertion" else plan_transverse
             plan = planner(rng, cfg, sweep, frames_per_sweep)
             for fr in render_sweep(plan, renderer, rng):
@@ -158,10 +171,17 @@ def simulate_dataset(
         "pixel_spacing_mm": list(renderer.grid.spacing),
         "image_size": [rows, cols],
         "simulator": {"seed": seed, "mode": mode, "n_sweeps": n_sweeps, "frames_per_sweep": frames_per_sweep,
-                      "config": cfg.to_dict()},
+                      "composite_fraction": composite_fraction, "config": cfg.to_dict()},
     }
     return write_dataset(Path(out), frames(), info, overwrite=overwrite)
 
+
+def simulate_spec(root: str | Path, cfg: SimConfig, spec: dict) -> Path:
+    """``simulate_dataset`` from a ``data.simulate``-style mapping (n_sweeps, frames_per_sweep, ...)."""
+    return simulate_dataset(root, cfg, n_sweeps=int(spec["n_sweeps"]), frames_per_sweep=int(spec["frames_per_sweep"]),
+                            image_size=tuple(spec["image_size"]), seed=int(spec["seed"]),
+                            mode=str(spec.get("mode", "insertion")),
+                            composite_fraction=float(spec.get("composite_fraction", 0.0) or 0.0))
 
 
 def plan_misalignment_event(

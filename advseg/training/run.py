@@ -26,7 +26,7 @@ from ..data.format import require_dataset
 from ..data.splits import save_splits
 from ..jsonio import write_json
 from ..models import check_input_size
-from ..sim import SimConfig, simulate_dataset
+from ..sim import SimConfig, simulate_spec
 from .callbacks import PhaseCheckpoint, RunSummary
 from .meta import git_commit, hardware, package_versions
 from .module import AdvSegModule, load_generator_weights
@@ -34,11 +34,11 @@ from .validate import protected_differences, validate_train_config
 
 log = logging.getLogger(__name__)
 DATAMODULE_KEYS = ("root", "test_root", "image_size", "multiple", "batch_size", "num_workers", "val_fraction",
-                   "test_fraction", "n_folds", "fold", "seed", "normalisation", "splits_file")
+                   "test_fraction", "n_folds", "fold", "seed", "normalisation", "splits_file", "crop")
 # What a resume may not change: the model, its losses and phases, the data and the splits.
 PROTECTED = ("generator", "discriminator", "loss", "phases", "sim", "augment", "seed", "data.root", "data.test_root",
              "data.image_size", "data.multiple", "data.val_fraction", "data.test_fraction", "data.n_folds", "data.fold",
-             "data.seed", "data.normalisation", "data.simulate", "data.source")
+             "data.seed", "data.normalisation", "data.simulate", "data.source", "data.crop")
 RUN_MARKERS = ("metrics.json", "checkpoints/last.ckpt")
 
 
@@ -56,9 +56,7 @@ def ensure_data(data: dict[str, Any], sim: dict[str, Any]) -> Path:
                 return root
             time.sleep(1)
     log.info("simulating %s", root)
-    simulate_dataset(root, SimConfig.from_dict(sim), n_sweeps=int(spec["n_sweeps"]),
-                     frames_per_sweep=int(spec["frames_per_sweep"]), image_size=tuple(spec["image_size"]),
-                     seed=int(spec["seed"]), mode=str(spec.get("mode", "insertion")))
+    simulate_spec(root, SimConfig.from_dict(sim), spec)
     return root
 
 
@@ -75,7 +73,7 @@ def build_module(cfg: DictConfig, input_shape: tuple[int, int]) -> AdvSegModule:
         disc["input_size"] = list(input_shape)
     module = AdvSegModule(generator=to_dict(cfg.generator), discriminator=disc, loss=to_dict(cfg.loss),
                           optim=to_dict(cfg.optim), phases=to_dict(cfg.phases), val=to_dict(cfg.get("val")),
-                          preprocess={k: to_dict(cfg.data).get(k) for k in ("image_size", "multiple", "normalisation")},
+                          preprocess={k: to_dict(cfg.data).get(k) for k in ("image_size", "multiple", "normalisation", "crop")},
                           scheduler=to_dict(cfg.get("scheduler")), monitor=str(cfg.monitor))
     check_input_size(module.generator, input_shape)
     return module

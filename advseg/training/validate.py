@@ -10,6 +10,7 @@ from typing import Any
 from omegaconf import DictConfig
 
 from ..config import ConfigError, check_number, check_size, select, to_plain
+from ..data.crop import CROP_MODES
 
 # Keys the validation loop logs (val/<k>); ``monitor`` must be one of them.
 MONITOR_KEYS = ("val/iou", "val/dice", "val/recall", "val/precision", "val/fp_frames", "val/loss")
@@ -34,6 +35,10 @@ def validate_train_config(cfg: DictConfig) -> None:
         check_number("data.simulate.n_sweeps", select(spec, "n_sweeps"), low=2, integer=True)
         check_number("data.simulate.frames_per_sweep", select(spec, "frames_per_sweep"), low=1, integer=True)
         check_size("data.simulate.image_size", to_plain(select(spec, "image_size")))
+        check_number("data.simulate.composite_fraction", select(spec, "composite_fraction", 0.0), low=0.0, high=1.0)
+    crop = select(data, "crop", "none")
+    if crop not in CROP_MODES:
+        raise ConfigError(f"data.crop={crop!r}: must be one of {CROP_MODES}")
     check_number("phases.supervised_epochs", select(cfg, "phases.supervised_epochs"), low=0, integer=True)
     check_number("phases.adversarial_epochs", select(cfg, "phases.adversarial_epochs"), low=0, integer=True)
     if int(cfg.phases.supervised_epochs) + int(cfg.phases.adversarial_epochs) == 0:

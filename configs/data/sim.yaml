@@ -1,6 +1,6 @@
 # Built-in simulated data (the default everywhere). The folder is simulated when missing.
 source: sim              # simulated into root when missing; data=folder never simulates
-root: ${paths.data_dir}/sim-${data.simulate.mode}-${data.simulate.n_sweeps}x${data.simulate.frames_per_sweep}-${data.simulate.image_size[0]}x${data.simulate.image_size[1]}-seed${data.simulate.seed}
+root: ${paths.data_dir}/sim-${data.simulate.mode}-${data.simulate.n_sweeps}x${data.simulate.frames_per_sweep}-${data.simulate.image_size[0]}x${data.simulate.image_size[1]}-composite${data.simulate.composite_fraction}-seed${data.simulate.seed}
 test_root: null
 image_size: [256, 256]   # network input (rows, cols), aspect ratio kept, then padded to `multiple`
 multiple: 32
@@ -12,6 +12,7 @@ n_folds: null            # k-fold over sweeps: set n_folds and fold=
 fold: null
 seed: ${seed}
 normalisation: minmax    # per-image min-max (the paper's); unit or zscore
+crop: none               # auto: train and infer on the imaging field found inside screen captures
 splits_file: null        # re-run from a saved splits.json
 splits_out: ${paths.output_dir}/splits.json
 simulate:
@@ -20,3 +21,4 @@ simulate:
   image_size: [657, 671]
   seed: 0
   mode: insertion
+  composite_fraction: 0.0  # share of sweeps that are composites: simulated needles on real tissue (sim.background)

@@ -1,0 +1,133 @@
+"""Composite scenes: the simulated needle on real needle-free tissue, in the linear envelope domain.
+
+A background frame is log-compressed; with a dynamic range ``DR`` drawn per frame, grey ``g``
+maps back to the envelope ``A = 10^((g/255 - 1) DR / 20)``. The needle's coherent echo (the same
+3-D geometry, beam profile, specular shaft, tip and reverberation as pure simulation), blurred by
+the PSF, is added with a random speckle phase, the tissue below it is multiplied by its shadow,
+and the sum is compressed again with the same ``DR``. Pixels the needle does not touch keep their
+grey value exactly; the mask comes from the geometry, never from the image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from ..geometry import fit_line
+from ..transforms import misaligned_pose
+from .backgrounds import Background
+from .config import SimConfig, draw
+from .render import Frame, Renderer
+from .scene import SceneNeedle, sample_imaging, sample_needle
+
+NEEDLE_TEXTURE = 0.3  # relative complex fluctuation of the needle echo (steel surface, not a mirror)
+
+
+def _window(bg: Background, rng: np.random.Generator, scale: float, aspect: float) -> tuple[int, int, int, int]:
+    """A random sub-window (top, left, height, width) of the field with the output's aspect ratio."""
+    H, W = bg.image.shape
+    hmax, wmax = (H, H * aspect) if W / H >= aspect else (W / aspect, W)
+    h, w = max(int(round(hmax * scale)), 8), max(int(round(wmax * scale)), 8)
+    h, w = min(h, H), min(w, W)
+    top = int(rng.integers(0, H - h + 1))
+    left = int(rng.integers(0, W - w + 1))
+    return top, left, h, w
+
+
+def _resize(a: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    rows, cols = shape
+    interp = cv2.INTER_AREA if a.shape[0] >= rows else cv2.INTER_LINEAR
+    return cv2.resize(a, (cols, rows), interpolation=interp)
+
+
+def _place_parallel(nd: SceneNeedle, hard: np.ndarray, spacing: tuple[float, float], depth: float,
+                    width: float, rng: np.random.Generator) -> SceneNeedle | None:
+    """The needle laid parallel to the largest real bright line, 1.5-5 mm above or below it."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(hard.astype(np.uint8), connectivity=8)
+    if n < 2:
+        return None
+    rows, cols = np.nonzero(labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA])))
+    if rows.size < 20:
+        return None
+    pts = np.column_stack([cols * spacing[1] - width / 2, rows * spacing[0]])  # (x, z) mm
+    centre, direction = fit_line(pts)
+    dx, dz = (direction if direction[0] >= 0 else -direction)
+    angle = float(np.degrees(np.arctan2(abs(dz), dx)))
+    if not 5.0 <= angle <= 60.0:
+        return None
+    side = -1.0 if dz >= 0 else 1.0  # entering on the side where the line is shallower
+    a = np.radians(angle)
+    entry_x = side * (width / 2 + rng.uniform(0.0, 3.0))
+    offset = rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 5.0)
+    entry_z = centre[1] + (entry_x - centre[0]) * dz / dx + offset
+    if not 0.0 <= entry_z <= depth - 6.0:
+        return None
+    direction3 = np.array([-side * np.cos(a), 0.0, np.sin(a)])
+    max_len = min((depth - 2.0 - entry_z) / np.sin(a), (abs(entry_x) + 0.85 * width / 2) / np.cos(a))
+    return replace(nd, entry=np.array([entry_x, 0.0, entry_z]), direction=direction3, insertion_angle_deg=angle,
+                   max_length=float(max_len))
+
+
+def composite_frame(bg: Background, cfg: SimConfig, rng: np.random.Generator, shape: tuple[int, int]) -> Frame:
+    """One composite frame of ``shape`` (rows, cols) on background ``bg``."""
+    bc = cfg.background
+    rows, cols = shape
+    top, left, h, w = _window(bg, rng, draw(rng, bc.window_scale), cols / rows)
+    tissue = _resize(bg.image[top:top + h, left:left + w], shape).astype(np.float64)
+    hard = None
+    if bg.hard_negative is not None:
+        hard = _resize(bg.hard_negative[top:top + h, left:left + w].astype(np.float32), shape) >= 0.5
+
+    depth = draw(rng, bc.field_depth_mm)
+    width = depth * cols / rows  # square pixels
+    ef = bc.entry_depth_fraction
+    entry = [ef * depth] if isinstance(ef, (int, float)) else [ef[0] * depth, ef[1] * depth]
+    fcfg = replace(cfg, probe=replace(cfg.probe, width_mm=width, depth_mm=depth),
+                   needle=replace(cfg.needle, insertion_angle_deg=bc.needle_angle_deg, max_tip_depth_mm=depth - 2.0,
+                                  entry_depth_mm=entry if len(entry) == 2 else entry[0]))
+    renderer = Renderer(fcfg, rows, cols)
+    imaging = sample_imaging(rng, fcfg)
+
+    needle = None
+    if rng.uniform() >= bc.no_needle_fraction:
+        needle = sample_needle(rng, fcfg, float(rng.choice([-1.0, 1.0])))
+        if hard is not None and hard.any() and rng.uniform() < bc.hard_negative_fraction:
+            needle = _place_parallel(needle, hard, renderer.grid.spacing, depth, width, rng) or needle
+        reach = max(abs(needle.entry[0]) - width / 2, 0.0) / max(abs(needle.direction[0]), 1e-6)
+        needle.length = float(rng.uniform(min(reach + 2.0, needle.max_length), needle.max_length))
+    pose = np.eye(4)
+    out_of_plane = needle is not None and rng.uniform() < bc.out_of_plane_fraction
+    if out_of_plane:
+        pose = misaligned_pose(rng.choice([-1.0, 1.0]) * draw(rng, bc.out_of_plane_deg),
+                               rng.choice([-1.0, 1.0]) * draw(rng, bc.out_of_plane_mm))
+
+    coherent, shadow, mask, record = renderer.needle_layers(needle, pose, imaging)
+    gain = 10.0 ** (draw(rng, bc.needle_gain_db) / 20.0)
+    texture = 1.0 + NEEDLE_TEXTURE * (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) / np.sqrt(2)
+    echo = renderer.blur(gain * coherent * texture, imaging)
+    shadow = renderer.blur(shadow, imaging)
+    phase = np.exp(2j * np.pi * rng.uniform(size=shape))
+
+    dr = draw(rng, bc.dynamic_range_db)
+    envelope = 10.0 ** ((tissue / 255.0 - 1.0) * dr / 20.0)
+    lit = tissue > 5
+    ref = float(np.median(envelope[lit])) if lit.any() else float(np.median(envelope))
+    touched = (np.abs(echo) > 1e-9) | (shadow < 1.0 - 1e-9)
+    combined = np.abs(envelope * shadow * phase + ref * echo)
+    grey = np.where(touched, 255.0 * (1.0 + 20.0 * np.log10(combined + 1e-12) / dr), tissue)
+    image = np.clip(np.rint(grey), 0, 255).astype(np.uint8)
+
+    sz, sx = renderer.grid.spacing
+    record.update(kind="composite", background=bg.key, pixel_spacing_row_mm=float(sz), pixel_spacing_col_mm=float(sx),
+                  assumed_dynamic_range_db=float(dr), field_crop=_box(bg.crop.top, bg.crop.left, bg.crop.height,
+                                                                       bg.crop.width),
+                  field_window=_box(top, left, h, w), out_of_plane=bool(out_of_plane),
+                  hard_negative_px=int(hard.sum()) if hard is not None else 0,
+                  beam_width_focus_mm=imaging["beam_width_focus_mm"])
+    return Frame(image, mask, record)
+
+
+def _box(top: int, left: int, h: int, w: int) -> str:
+    return f"{top} {left} {h} {w}"
