@@ -46,7 +46,7 @@ class Segmenter:
         """Rebuild the generator and its pre-processing from an AdvSeg training checkpoint (``crop``: the run's by default)."""
         ckpt = load_training_checkpoint(path)
         hp = ckpt["hyper_parameters"]
-        gen_cfg = dict(hp["generator"], encoder_weights=None)  # the checkpoint holds the weights
+        gen_cfg = dict(hp["generator"], encoder_weights=None, init=None)  # the checkpoint holds the weights
         generator = build_generator(**gen_cfg)
         state = {k[len("generator."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("generator.")}
         load_state_into(generator, state, "ckpt_path", path)

@@ -91,9 +91,12 @@ def build_generator(
     decoder_channels: Sequence[int] | None = None,
     in_channels: int = 1,
     classes: int = 1,
+    init: str | None = None,
     **kwargs: Any,
 ) -> nn.Module:
-    """Create a generator; ``encoder_weights`` is None, ``imagenet`` (cached) or a local file path."""
+    """Create a generator; ``encoder_weights`` is None, ``imagenet`` (cached) or a local file path;
+    ``init`` is a checkpoint (``scripts/pretrain.py`` output or a training run) whose generator
+    weights it starts from."""
     name = canonical_arch(arch)
     extra = dict(kwargs)
     if decoder_channels is not None:
@@ -119,8 +122,24 @@ def build_generator(
         raise
     if encoder_weights not in (None, "imagenet"):
         load_encoder_weights(model, encoder_weights)
+    if init:
+        load_generator_init(model, init)
     model.advseg_arch = name
     return model
+
+
+def load_generator_init(model: nn.Module, path: str | Path) -> None:
+    """Generator weights from a checkpoint's ``state_dict["generator.*"]``; every key must match."""
+    from ..checkpoint import CheckpointError, load_checkpoint, load_state_into
+
+    state = load_checkpoint(path, "generator.init").get("state_dict")
+    if not isinstance(state, dict):
+        raise CheckpointError(f"generator.init={path}: no state_dict (expected scripts/pretrain.py output or a run "
+                              f"checkpoint)")
+    gen = {k[len("generator."):]: v for k, v in state.items() if k.startswith("generator.")}
+    if not gen:
+        raise CheckpointError(f"generator.init={path}: holds no generator weights")
+    load_state_into(model, gen, "generator.init", path)
 
 
 def load_encoder_weights(model: nn.Module, path: str | Path) -> None:

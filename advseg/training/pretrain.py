@@ -1,0 +1,153 @@
+"""``scripts/pretrain.py``: masked-image pretraining of the generator on unlabelled B-mode frames.
+
+The network is the one training will use (``generator=...``); it learns to fill in random square
+patches hidden from its input (loss on the hidden pixels only, as in masked autoencoders), which
+needs speckle, tissue layers and bright reflectors to be understood, and no labels. The result,
+``pretrain.ckpt``, holds the generator's weights under ``state_dict["generator.*"]``; training
+starts from it with ``generator.init=PATH``.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import lightning.pytorch as pl
+import numpy as np
+import torch
+import torch.nn.functional as F
+from omegaconf import DictConfig, OmegaConf
+from torch.utils.data import DataLoader, Dataset
+
+from ..config import ConfigError, check_number, check_size, to_dict
+from ..data.crop import CROP_MODES, find_imaging_region
+from ..data.datamodule import normalise
+from ..data.format import DatasetError, is_frame_file, read_png
+from ..data.letterbox import Letterbox
+from ..jsonio import write_json
+from ..models import build_generator
+
+log = logging.getLogger(__name__)
+
+
+def unlabelled_frames(root: Path) -> list[Path]:
+    """PNG frames of ``root/images/`` (a dataset folder) or ``root/`` itself; unreadable ones named."""
+    if not root.is_dir():
+        raise FileNotFoundError(f"data.root={root}: no such folder")
+    folder = root / "images" if (root / "images").is_dir() else root
+    files = sorted(p for p in folder.iterdir() if is_frame_file(p))
+    if not files:
+        raise DatasetError(folder, [f"{folder}: no PNG frames"], what="pretraining folder")
+    problems = []
+    for p in files:
+        try:
+            img = read_png(p)
+        except ValueError as e:
+            problems.append(str(e))
+            continue
+        if img.ndim == 3 and not (np.array_equal(img[..., 0], img[..., 1]) and np.array_equal(img[..., 0], img[..., -1])):
+            problems.append(f"{p}: colour image; B-mode frames are grayscale")
+    if problems:
+        raise DatasetError(folder, problems, what="pretraining folder")
+    return files
+
+
+class MaskedFrames(Dataset):
+    """Frames (cropped to the imaging field, letterboxed) and a random patch mask per item and epoch."""
+
+    def __init__(self, files: list[Path], letterbox: Letterbox, crop: str, patch: int, ratio: float, seed: int):
+        self.files, self.letterbox, self.patch, self.ratio, self.seed = files, letterbox, patch, ratio, seed
+        self.crop, self.epoch = crop, 0
+        self.cache: dict[int, np.ndarray] = {}
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def _frame(self, i: int) -> np.ndarray:
+        if i not in self.cache:
+            img = read_png(self.files[i])
+            img = img if img.ndim == 2 else img[..., 0]
+            if self.crop == "auto":
+                img = find_imaging_region(img).crop(img)
+            x = normalise(img, "minmax")
+            p = self.letterbox.params(x.shape)
+            self.cache[i] = self.letterbox.pad(self.letterbox.resize(x, p), p).astype(np.float32)
+        return self.cache[i]
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        x = self._frame(i)
+        rng = np.random.default_rng([self.seed, self.epoch, i])
+        if rng.uniform() < 0.5:
+            x = x[:, ::-1]
+        h, w = x.shape
+        gh, gw = -(-h // self.patch), -(-w // self.patch)
+        hidden = rng.uniform(size=(gh, gw)) < self.ratio
+        m = np.kron(hidden, np.ones((self.patch, self.patch)))[:h, :w].astype(np.float32)
+        return {"image": torch.from_numpy(np.ascontiguousarray(x))[None], "hidden": torch.from_numpy(m)[None]}
+
+
+class MaskedPretrain(pl.LightningModule):
+    """Reconstruct hidden patches; the loss is the L1 error on hidden pixels."""
+
+    def __init__(self, generator: dict[str, Any], lr: float, weight_decay: float):
+        super().__init__()
+        self.save_hyperparameters()
+        self.generator = build_generator(**{**generator, "init": None})
+
+    def training_step(self, batch: dict[str, torch.Tensor], _: int) -> torch.Tensor:
+        x, m = batch["image"], batch["hidden"]
+        recon = torch.sigmoid(self.generator(x * (1 - m)))
+        loss = (F.l1_loss(recon, x, reduction="none") * m).sum() / m.sum().clamp_min(1.0)
+        self.log("pretrain/loss", loss, prog_bar=True, on_epoch=True, on_step=False)
+        return loss
+
+    def on_train_epoch_start(self) -> None:
+        self.trainer.train_dataloader.dataset.epoch = self.current_epoch
+
+    def configure_optimizers(self):
+        return torch.optim.AdamW(self.generator.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
+
+
+def _validate(cfg: DictConfig) -> None:
+    check_size("data.image_size", list(cfg.data.image_size))
+    check_number("data.batch_size", cfg.data.batch_size, low=1, integer=True)
+    check_number("mask.patch", cfg.mask.patch, low=1, integer=True)
+    check_number("mask.ratio", cfg.mask.ratio, low=0.0, high=1.0, low_open=True)
+    check_number("epochs", cfg.epochs, low=1, integer=True)
+    check_number("lr", cfg.lr, low=0.0, low_open=True)
+    if cfg.data.crop not in CROP_MODES:
+        raise ConfigError(f"data.crop={cfg.data.crop!r}: must be one of {CROP_MODES}")
+
+
+def pretrain(cfg: DictConfig) -> Path:
+    """Pretrain and write ``pretrain.ckpt`` (+ ``pretrain.json``) into ``paths.output_dir``."""
+    _validate(cfg)
+    out = Path(cfg.paths.output_dir)
+    target = out / "pretrain.ckpt"
+    if target.exists() and not cfg.get("overwrite", False):
+        raise FileExistsError(f"{target} exists; pass overwrite=true or another paths.output_dir")
+    files = unlabelled_frames(Path(cfg.data.root))
+    pl.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    gen = to_dict(cfg.generator)
+    module = MaskedPretrain(gen, float(cfg.lr), float(cfg.weight_decay))
+    ds = MaskedFrames(files, Letterbox(tuple(cfg.data.image_size), int(cfg.data.multiple)), str(cfg.data.crop),
+                      int(cfg.mask.patch), float(cfg.mask.ratio), int(cfg.seed))
+    loader = DataLoader(ds, batch_size=int(cfg.data.batch_size), shuffle=True, drop_last=len(ds) > int(cfg.data.batch_size),
+                        generator=torch.Generator().manual_seed(int(cfg.seed)))
+    trainer = pl.Trainer(max_epochs=int(cfg.epochs), logger=False, enable_checkpointing=False,
+                         default_root_dir=str(out), **to_dict(cfg.get("trainer") or {}))
+    trainer.fit(module, loader)
+    out.mkdir(parents=True, exist_ok=True)
+    state = {f"generator.{k}": v.detach().cpu() for k, v in module.generator.state_dict().items()}
+    tmp = target.with_suffix(".tmp")
+    torch.save({"state_dict": state, "advseg_pretrain": {"generator": gen, "frames": len(files),
+                                                          "data_root": str(cfg.data.root)}}, tmp)
+    tmp.replace(target)
+    loss = trainer.callback_metrics.get("pretrain/loss")
+    write_json(out / "pretrain.json", {"checkpoint": str(target), "frames": len(files), "epochs": int(cfg.epochs),
+                                       "final_loss": float(loss) if loss is not None else None,
+                                       "config": OmegaConf.to_container(cfg, resolve=True)})
+    print(f"pretrained {gen.get('arch')}/{gen.get('encoder')} on {len(files)} frames: {target} "
+          f"(final masked L1 {float(loss):.4f}); train from it with generator.init={target}")
+    return target
