@@ -42,7 +42,7 @@ class Segmenter:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
-                        crop: str | None = None) -> "Segmenter":
+                        crop: str | None = None) -> Segmenter:
         """Rebuild the generator and its pre-processing from an AdvSeg training checkpoint (``crop``: the run's by default)."""
         ckpt = load_training_checkpoint(path)
         hp = ckpt["hyper_parameters"]

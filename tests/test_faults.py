@@ -110,6 +110,8 @@ def test_training_into_a_finished_run_is_refused(tiny_run):
     ("monitor=val/bogus", "monitor"),
     ("data.batch_size=0", "data.batch_size"),
     ("optim.generator.lr=0", "optim.generator.lr"),
+    ("data.simulate.composite_fraction=1.5", "data.simulate.composite_fraction"),
+    ("data.crop=sometimes", "data.crop"),
 ])
 def test_nonsense_settings_are_refused_naming_the_key(override, key):
     cfg = compose_cfg("train", ["experiment=quickstart", override])

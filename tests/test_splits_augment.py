@@ -79,8 +79,10 @@ def test_paper_pipeline_keeps_mask_aligned_and_binary():
 
 
 def test_unknown_transform_is_named():
-    with pytest.raises(ValueError, match=r"augment\[0\]: unknown albumentations transform 'Flipp'"):
+    with pytest.raises(ValueError, match=r"augment\[0\]: unknown transform 'Flipp'"):
         build_augmentation([{"name": "Flipp"}])
+    with pytest.raises(ValueError, match=r"augment\[0\]: unknown transform 'usaugment.Nope'"):
+        build_augmentation([{"name": "usaugment.Nope"}])
 
 
 def test_augmentation_is_a_function_of_seed_epoch_and_item(sim_dataset):

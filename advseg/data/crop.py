@@ -29,11 +29,11 @@ class CropBox:
     full_shape: tuple[int, int]
 
     @classmethod
-    def whole(cls, shape: tuple[int, ...]) -> "CropBox":
+    def whole(cls, shape: tuple[int, ...]) -> CropBox:
         return cls(0, 0, int(shape[0]), int(shape[1]), (int(shape[0]), int(shape[1])))
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "CropBox":
+    def from_dict(cls, d: dict[str, Any]) -> CropBox:
         return cls(int(d["top"]), int(d["left"]), int(d["height"]), int(d["width"]), tuple(int(v) for v in d["full_shape"]))
 
     def to_dict(self) -> dict[str, Any]:

@@ -17,8 +17,8 @@ import numpy as np
 from ..data.format import write_dataset
 from ..transforms import compose, misaligned_pose, rot_z, translation
 from .backgrounds import load_backgrounds
-from .config import SimConfig, draw
 from .composite import composite_frame
+from .config import SimConfig, draw
 from .render import Frame, Renderer
 from .scene import Scene, sample_scene
 

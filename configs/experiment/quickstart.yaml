@@ -1,9 +1,12 @@
 # @package _global_
-# CPU-sized AdvSeg-Net: 128 x 128 simulated frames, U-Net/resnet18, Dice + CL, then + Adv.
-# Random VGG19 features (no weights are downloaded; recorded in meta.json).
+# CPU-sized AdvSeg-Net: 128 x 128 frames, U-Net/resnet18, Dice + CL, then + Adv. Half the sweeps
+# are composites (simulated needles on real needle-free tissue from the vendored background
+# library), with domain randomisation (benchmarks/domain.md). Random VGG19 features (no weights
+# are downloaded; recorded in meta.json).
 defaults:
   - override /generator: unet
   - override /loss: dice_cl_adv
+  - override /augment: domain
 
 run_name: quickstart
 data:
@@ -15,6 +18,7 @@ data:
     image_size: [128, 128]
     seed: 0
     mode: insertion
+    composite_fraction: 0.5
 generator:
   encoder: resnet18
 loss:

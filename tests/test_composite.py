@@ -1,0 +1,277 @@
+"""Composite scenes on real backgrounds, the imaging-region crop, domain randomisation and pretraining."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from conftest import compose_cfg
+
+from advseg.data.crop import CropBox, find_imaging_region
+from advseg.data.format import DatasetError
+from advseg.sim import (
+    Background,
+    SimConfig,
+    composite_frame,
+    load_backgrounds,
+    simulate_dataset,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "NO_ALBUMENTATIONS_UPDATE": "1", "PYTHONPATH": str(ROOT)}
+
+
+def _speckle(rng, shape, grey=60.0):
+    z = rng.standard_normal(shape) + 1j * rng.standard_normal(shape)
+    return np.clip(grey + 18 * np.log(np.abs(cv2.GaussianBlur(z.real, (0, 0), 1.0) + 1j * cv2.GaussianBlur(
+        z.imag, (0, 0), 1.0)) + 1e-3), 1, 255).astype(np.uint8)
+
+
+def _background(shape=(160, 160), seed=0) -> Background:
+    img = _speckle(np.random.default_rng(seed), shape)
+    return Background(img, None, "synthetic", "b.png", CropBox.whole(img.shape))
+
+
+def _in_plane_cfg(**background) -> SimConfig:
+    cfg = SimConfig()
+    bc = cfg.background
+    bc.no_needle_fraction, bc.out_of_plane_fraction, bc.hard_negative_fraction = 0.0, 0.0, 0.0
+    bc.window_scale = 1.0
+    for k, v in background.items():
+        setattr(bc, k, v)
+    return cfg
+
+
+def _segment_distance(p, a, b):
+    d = b - a
+    t = np.clip(((p - a) @ d) / (d @ d), 0, 1)
+    return np.linalg.norm(p - (a + t[:, None] * d), axis=1)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_composite_mask_is_the_needle_geometry(seed):
+    fr = composite_frame(_background(), _in_plane_cfg(), np.random.default_rng(seed), (128, 128))
+    rec = fr.record
+    assert rec["kind"] == "composite" and rec["has_needle"] and fr.mask.any()
+    sz, sx = rec["pixel_spacing_row_mm"], rec["pixel_spacing_col_mm"]
+    r = rec["needle_diameter_mm"] / 2
+    a = np.array([rec["vis_start_row"] * sz, rec["vis_start_col"] * sx])
+    b = np.array([rec["vis_end_row"] * sz, rec["vis_end_col"] * sx])
+    rows, cols = np.mgrid[0:128, 0:128]
+    p = np.column_stack([rows.ravel() * sz, cols.ravel() * sx])
+    dist = _segment_distance(p, a, b).reshape(128, 128)
+    half_px = 0.5 * np.hypot(sz, sx)
+    assert dist[fr.mask].max() <= r + half_px  # nothing outside the shaft is labelled
+    core = dist <= max(r - half_px, 0.0)
+    assert fr.mask[core].mean() >= 0.95  # and the shaft's core is labelled
+    # The tip of the record is where the label ends.
+    assert np.hypot(rec["tip_row"] - rec["vis_end_row"], rec["tip_col"] - rec["vis_end_col"]) < 1.0
+
+
+@pytest.mark.parametrize("seed", [7, 8, 9, 10])
+def test_shadow_darkens_only_below_the_needle(seed):
+    bg = _background(seed=5)
+    cfg = _in_plane_cfg(needle_gain_db=-400.0)  # no echo: what changes is the shadow alone
+    fr = composite_frame(bg, cfg, np.random.default_rng(seed), (160, 160))
+    assert fr.mask.any()
+    diff = fr.image.astype(int) - bg.image.astype(int)
+    assert diff.max() <= 0 and diff.min() < -10  # the shadow only darkens
+    cols = np.flatnonzero(fr.mask.any(axis=0))
+    top = {c: np.flatnonzero(fr.mask[:, c])[0] for c in cols}
+    changed_r, changed_c = np.nonzero(diff)
+    for rr, cc in zip(changed_r, changed_c):
+        near = [top[c] for c in top if abs(c - cc) <= 3]  # the lateral PSF spreads the shadow by a few columns
+        # Below the needle's upper wall (the axial PSF blurs the shadow's edge by at most a pixel).
+        assert near and rr >= min(near) - 1, (rr, cc)
+    far = np.ones(160, bool)
+    far[max(cols.min() - 4, 0): cols.max() + 5] = False
+    assert np.array_equal(fr.image[:, far], bg.image[:, far])
+
+
+def _write_backgrounds(folder: Path, n=4):
+    folder.mkdir(parents=True)
+    for i in range(n):
+        cv2.imwrite(str(folder / f"bg{i}.png"), _speckle(np.random.default_rng(i), (140, 150)))
+
+
+def test_composite_dataset_same_seed_same_bytes(tmp_path):
+    _write_backgrounds(tmp_path / "bgs")
+    cfg = SimConfig()
+    cfg.background.root = str(tmp_path / "bgs")
+    a = simulate_dataset(tmp_path / "a", cfg, 4, 3, (64, 64), seed=9, composite_fraction=0.5)
+    b = simulate_dataset(tmp_path / "b", cfg, 4, 3, (64, 64), seed=9, composite_fraction=0.5)
+    files = sorted(p.relative_to(a) for p in a.rglob("*.png")) + [Path("manifest.csv")]
+    assert len(files) == 2 * 12 + 1
+    for f in files:
+        assert (a / f).read_bytes() == (b / f).read_bytes(), f
+    kinds = (a / "manifest.csv").read_text()
+    assert kinds.count("composite") >= 6 and "synthetic" not in kinds and "bgs/bg" in kinds
+
+
+def _framed(rng, H, W, top, left, h, w, margin):
+    img = np.full((H, W), margin, np.uint8)
+    img[top:top + h, left:left + w] = _speckle(rng, (h, w))
+    cv2.putText(img, "LOGIQ E9 MI 0.14", (5, max(top - 6, 12)), cv2.FONT_HERSHEY_SIMPLEX, 0.5, 255, 1)
+    for r in range(top, top + h, 40):  # depth-ruler ticks beside the field
+        img[r:r + 2, min(left + w + 6, W - 6):min(left + w + 12, W)] = 220
+    if left > 30:  # grey-scale bar
+        img[top + 20:top + 150, 8:20] = np.linspace(255, 0, 130).astype(np.uint8)[:, None]
+    return img
+
+
+@pytest.mark.parametrize("H,W,top,left,h,w,margin", [
+    (600, 800, 60, 120, 420, 500, 0), (600, 800, 100, 50, 300, 600, 60), (480, 640, 40, 200, 420, 300, 30),
+    (512, 512, 0, 0, 512, 512, 0)])
+def test_imaging_region_recovered_and_mapped_back(H, W, top, left, h, w, margin):
+    img = _framed(np.random.default_rng(H + left), H, W, top, left, h, w, margin)
+    box = find_imaging_region(img)
+    assert abs(box.top - top) <= 2 and abs(box.left - left) <= 2
+    assert abs(box.top + box.height - (top + h)) <= 2 and abs(box.left + box.width - (left + w)) <= 2
+    # Round trip: a mask drawn on the crop lands on the same full-frame pixels.
+    crop = box.crop(img)
+    mask = np.zeros(crop.shape, bool)
+    mask[10:20, 30:60] = True
+    full = box.uncrop(mask)
+    assert full.shape == img.shape and full.sum() == mask.sum()
+    assert np.array_equal(box.crop(full), mask)
+    assert box.to_full(10, 30) == (10 + box.top, 30 + box.left) and full[box.to_full(10, 30)]
+    assert CropBox.from_dict(box.to_dict()) == box
+
+
+def test_bad_background_folder_names_every_faulty_file(tmp_path):
+    d = tmp_path / "bgs"
+    _write_backgrounds(d, n=2)
+    (d / "broken.png").write_bytes(b"not a png at all")
+    colour = np.zeros((100, 100, 3), np.uint8)
+    colour[..., 2] = 200
+    cv2.imwrite(str(d / "colour.png"), colour)
+    cv2.imwrite(str(d / "tiny.png"), np.full((20, 30), 80, np.uint8))
+    cfg = SimConfig().background
+    cfg.root = str(d)
+    with pytest.raises(DatasetError) as e:
+        load_backgrounds(cfg)
+    msg = str(e.value)
+    assert len(e.value.problems) == 3
+    for name in ("broken.png", "colour.png", "tiny.png"):
+        assert name in msg
+    assert "bg0.png" not in msg
+    # The command line: one line, exit 2, every file named, nothing written.
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), f"out={out}", "n_sweeps=2",
+                           "frames_per_sweep=1", "image_size=[32,32]", "composite_fraction=1.0",
+                           f"sim.background.root={d}"], capture_output=True, text=True, env=ENV, cwd=ROOT, check=False)
+    assert proc.returncode == 2, proc.stderr
+    lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and all(n in lines[0] for n in ("broken.png", "colour.png", "tiny.png"))
+    assert not (out / "dataset.json").exists()
+
+
+def test_library_backgrounds_carry_licences_and_load():
+    from advseg.sim.backgrounds import LIBRARY, library_sources
+
+    meta = library_sources()
+    assert set(meta) == {"timtrack_cc0", "usgra_ccby", "dltrack_apache"}
+    size = sum(p.stat().st_size for p in LIBRARY.rglob("*") if p.is_file())
+    assert size <= 40e6
+    for src, m in meta.items():
+        assert (LIBRARY / src / "LICENSE").is_file() and (LIBRARY / src / "ATTRIBUTION.md").is_file()
+        assert not set(m["train"]) & set(m["held_out"])
+    cfg = SimConfig().background
+    cfg.sources, cfg.split = ["dltrack_apache"], "held_out"
+    bgs = load_backgrounds(cfg)
+    assert len(bgs) == len(meta["dltrack_apache"]["held_out"])
+    assert all(b.image.ndim == 2 and b.hard_negative is not None and b.hard_negative.shape == b.image.shape for b in bgs)
+    # The screen captures' grey UI margins are cropped away.
+    assert all(b.crop.height * b.crop.width < np.prod(b.crop.full_shape) for b in bgs if b.crop.full_shape[1] > 700)
+
+
+def test_domain_augmentation_is_seeded_and_moves_the_mask():
+    from omegaconf import OmegaConf
+
+    from advseg.data.augment import build_augmentation
+    from advseg.data.domain import ScreenCapture
+
+    spec = OmegaConf.to_container(OmegaConf.load(ROOT / "configs" / "augment" / "domain.yaml"))["transforms"]
+    aug = build_augmentation(spec, seed=0)
+    img = _speckle(np.random.default_rng(0), (96, 96)).astype(np.float32) / 255
+    mask = np.zeros((96, 96), np.uint8)
+    mask[40:44, 10:80] = 1
+    outs = []
+    for _ in range(2):
+        aug.set_random_seed(11)
+        outs.append(aug(image=img, mask=mask))
+    assert np.array_equal(outs[0]["image"], outs[1]["image"]) and np.array_equal(outs[0]["mask"], outs[1]["mask"])
+    assert outs[0]["image"].dtype == np.float32 and 0 <= outs[0]["image"].min() and outs[0]["image"].max() <= 1
+    framing = ScreenCapture(scale=(0.5, 0.5), p=1.0)
+    framing.set_random_seed(3)
+    out = framing(image=img, mask=mask)
+    rows, cols = np.nonzero(out["mask"])
+    assert out["mask"].sum() < mask.sum() and rows.min() >= 0
+    ys, xs = np.nonzero(mask)
+    assert (cols.max() - cols.min()) == pytest.approx(0.5 * (xs.max() - xs.min()), abs=2)
+
+
+def test_segmenter_crop_auto_predicts_in_the_full_frame():
+    from advseg.data.letterbox import Letterbox
+    from advseg.inference import Segmenter
+    from advseg.models import build_generator
+
+    img = _framed(np.random.default_rng(0), 300, 400, 40, 80, 220, 260, 0)
+    seg = Segmenter(build_generator("unet", "resnet18"), Letterbox((64, 64), 32), threshold=0.0, crop="auto")
+    pred = seg.predict(img)
+    assert pred.prob.shape == img.shape and pred.mask.shape == img.shape
+    b = pred.crop
+    assert abs(b.top - 40) <= 2 and abs(b.left - 80) <= 2
+    outside = np.ones(img.shape, bool)
+    outside[b.slices] = False
+    assert not pred.mask[outside].any() and pred.mask[b.slices].all()  # threshold 0: every field pixel is positive
+
+
+def test_pretrain_then_generator_init_round_trip(tmp_path):
+    import torch
+
+    from advseg.models import build_generator
+    from advseg.training.pretrain import pretrain
+
+    _write_backgrounds(tmp_path / "frames", n=6)
+    cfg = compose_cfg("pretrain", [f"data.root={tmp_path / 'frames'}", "data.image_size=[64,64]", "data.batch_size=3",
+                                   "generator.encoder=resnet18", "epochs=1", f"paths.output_dir={tmp_path / 'pt'}",
+                                   "trainer.accelerator=cpu"])
+    path = pretrain(cfg)
+    state = torch.load(path, weights_only=True)["state_dict"]
+    g = build_generator("unet", "resnet18", init=str(path))
+    for k, v in g.state_dict().items():
+        assert torch.equal(v, state[f"generator.{k}"]), k
+    fresh = build_generator("unet", "resnet18")
+    assert not torch.equal(fresh.encoder.conv1.weight, g.encoder.conv1.weight)
+    with pytest.raises(ValueError, match="generator.init"):
+        build_generator("unet", "resnet34", init=str(path))  # another architecture: refused, named
+    with pytest.raises(FileExistsError):
+        pretrain(cfg)  # an existing result is never overwritten silently
+
+
+def test_eval_uses_per_frame_spacing():
+    from advseg.evaluation.engine import frame_spacing
+
+    assert frame_spacing({"pixel_spacing_row_mm": "0.2", "pixel_spacing_col_mm": "0.25"}, (0.1, 0.1)) == (0.2, 0.25)
+    assert frame_spacing({"pixel_spacing_row_mm": "", "pixel_spacing_col_mm": ""}, (0.1, 0.1)) == (0.1, 0.1)
+    assert frame_spacing({}, (0.1, 0.1)) == (0.1, 0.1)
+
+
+@pytest.mark.parametrize("override,needle", [
+    ("sim.background.sources=[nope]", "nope"),
+    ("sim.background.dynamic_range_db=[80,50]", "sim.background.dynamic_range_db"),
+    ("sim.background.sources=3", "sim.background.sources"),
+])
+def test_bad_background_settings_exit_2_naming_them(tmp_path, override, needle):
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "simulate.py"), f"out={out}", "n_sweeps=2",
+                           "frames_per_sweep=1", "image_size=[32,32]", "composite_fraction=1.0", override],
+                          capture_output=True, text=True, env=ENV, cwd=ROOT, check=False)
+    assert proc.returncode == 2, proc.stderr
+    lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and needle in lines[0], proc.stderr
+    assert not (out / "dataset.json").exists()
