@@ -1,6 +1,7 @@
 # make demo = python scripts/demo.py paths.output_dir=outputs/quickstart
 # Trains the quickstart (any training override works), then scores the best checkpoint on
-# simulated sweeps it never saw (another seed) and prints a summary. A finished run is re-scored.
+# sweeps it never saw (another seed; composites on the library's held-out backgrounds) and prints a
+# summary. A finished run is re-scored.
 defaults:
   - train
   - _self_

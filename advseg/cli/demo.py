@@ -46,7 +46,8 @@ def demo(cfg: DictConfig) -> dict:
         "== AdvSeg demo ==",
         f"run folder:            {out}",
         f"best checkpoint:       {best} ({select(cfg, 'monitor')})",
-        f"held-out sweeps:       {root} ({summary.get('n_frames')} frames, seed {held['seed']})",
+        f"held-out sweeps:       {root} ({summary.get('n_frames')} frames, seed {held['seed']}"
+        + (f"; {frac:.0%} composites on held-out real backgrounds)" if frac else ")"),
         f"IoU:                   {_fmt(summary, 'iou')}",
         f"tip error:             {_fmt(summary, 'tip_error_mm', ' mm')}",
         f"angle error:           {_fmt(summary, 'angle_error_deg', ' deg')}",

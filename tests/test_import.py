@@ -1,0 +1,314 @@
+"""scripts/import_data.py: DICOM, video and PNG folders with CVAT, COCO, LabelMe and CSV annotations.
+
+Inputs are built from simulated frames with known masks; importing them back must give the same
+masks (IoU >= 0.95), the exact spacing, no patient identifiers, and malformed inputs named.
+"""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from conftest import compose_cfg
+
+from advseg.data.format import read_manifest
+from advseg.data.importers.annotations import line_mask, rle_decode
+from advseg.sim import SimConfig, simulate_dataset
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "NO_ALBUMENTATIONS_UPDATE": "1", "PYTHONPATH": str(ROOT)}
+PATIENT = ("Doe^Jane", "PID-314159")
+
+
+def _iou(a, b):
+    return (a & b).sum() / max((a | b).sum(), 1)
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """One in-plane insertion sweep: frames, masks and the manifest's needle ends."""
+    cfg = SimConfig()
+    cfg.insertion.misaligned_fraction, cfg.insertion.no_needle_fraction, cfg.insertion.pre_entry_frames = 0.0, 0.0, 0.0
+    root = simulate_dataset(tmp_path_factory.mktemp("rec") / "ds", cfg, 1, 6, (120, 140), seed=4)
+    rows = read_manifest(root)
+    frames = [cv2.imread(str(root / "images" / f"{r['id']}.png"), 0) for r in rows]
+    masks = [cv2.imread(str(root / "masks" / f"{r['id']}.png"), 0) > 0 for r in rows]
+    spacing = json.loads((root / "dataset.json").read_text())["pixel_spacing_mm"]
+    return frames, masks, rows, spacing
+
+
+def _write_dicom(path: Path, frames, spacing, region=None, frame_time_ms=50.0, photometric="MONOCHROME2"):
+    from pydicom.dataset import Dataset, FileMetaDataset
+    from pydicom.sequence import Sequence
+    from pydicom.uid import ExplicitVRLittleEndian, UltrasoundMultiFrameImageStorage, generate_uid
+
+    meta = FileMetaDataset()
+    meta.MediaStorageSOPClassUID = UltrasoundMultiFrameImageStorage
+    meta.MediaStorageSOPInstanceUID = generate_uid()
+    meta.TransferSyntaxUID = ExplicitVRLittleEndian
+    ds = Dataset()
+    ds.file_meta = meta
+    ds.SOPClassUID, ds.SOPInstanceUID = meta.MediaStorageSOPClassUID, meta.MediaStorageSOPInstanceUID
+    ds.Modality, ds.PatientName, ds.PatientID = "US", PATIENT[0], PATIENT[1]
+    arr = np.stack(frames).astype(np.uint8)
+    ds.NumberOfFrames, ds.Rows, ds.Columns = len(frames), arr.shape[1], arr.shape[2]
+    ds.SamplesPerPixel, ds.PhotometricInterpretation = 1, photometric
+    ds.BitsAllocated, ds.BitsStored, ds.HighBit, ds.PixelRepresentation = 8, 8, 7, 0
+    ds.FrameTime = frame_time_ms
+    r = Dataset()
+    r.PhysicalUnitsXDirection, r.PhysicalUnitsYDirection = 3, 3  # cm
+    r.PhysicalDeltaX, r.PhysicalDeltaY = spacing[1] / 10.0, spacing[0] / 10.0
+    x0, y0, x1, y1 = region or (0, 0, arr.shape[2] - 1, arr.shape[1] - 1)
+    r.RegionLocationMinX0, r.RegionLocationMinY0, r.RegionLocationMaxX1, r.RegionLocationMaxY1 = x0, y0, x1, y1
+    ds.SequenceOfUltrasoundRegions = Sequence([r])
+    ds.PixelData = arr.tobytes()
+    ds.save_as(str(path), enforce_file_format=True)
+    return path
+
+
+def _lines_csv(path: Path, rows, names, spacing):
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["id", "x0", "y0", "x1", "y1", "width_px"])
+        for r, n in zip(rows, names):
+            width = float(r["needle_diameter_mm"]) / (0.5 * (spacing[0] + spacing[1]))
+            w.writerow([n, r["vis_start_col"], r["vis_start_row"], r["vis_end_col"], r["vis_end_row"], width])
+    return path
+
+
+def _import(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / "import_data.py"), *args], capture_output=True,
+                          text=True, env=ENV, cwd=cwd, check=False)
+
+
+def _read_masks(out: Path):
+    rows = read_manifest(out)
+    return rows, [cv2.imread(str(out / "masks" / f"{r['id']}.png"), 0) > 0 for r in rows]
+
+
+def test_dicom_with_line_annotations_round_trips(tmp_path, recording):
+    frames, masks, rows, spacing = recording
+    dcm = _write_dicom(tmp_path / "cine.dcm", frames, spacing)
+    names = [f"cine_f{i:05d}" for i in range(len(frames))]
+    ann = _lines_csv(tmp_path / "lines.csv", rows, names, spacing)
+    out = tmp_path / "out"
+    proc = _import(f"src={dcm}", "format=dicom", f"annotations={ann}", "annotation_format=lines_csv", f"out={out}")
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads((out / "dataset.json").read_text())
+    assert info["pixel_spacing_mm"] == pytest.approx(spacing, rel=1e-9)
+    got_rows, got = _read_masks(out)
+    assert [r["id"] for r in got_rows] == names and [r["sweep"] for r in got_rows] == ["cine"] * len(names)
+    assert [float(r["time_s"]) for r in got_rows] == pytest.approx([0.05 * i for i in range(len(names))])
+    for g, m in zip(got, masks):
+        assert _iou(g, m) >= 0.95
+    for i, f in enumerate(frames):  # uncompressed pixels come back exactly
+        assert np.array_equal(cv2.imread(str(out / "images" / f"{names[i]}.png"), 0), f)
+    text = (out / "dataset.json").read_text() + (out / "manifest.csv").read_text()
+    assert all(p not in text for p in PATIENT) and "Doe" not in text
+
+
+def test_dicom_region_is_the_crop(tmp_path, recording):
+    frames, masks, rows, spacing = recording
+    dcm = _write_dicom(tmp_path / "r.dcm", frames, spacing, region=(10, 5, 129, 109))
+    out = tmp_path / "out"
+    cfg = compose_cfg("import_data", [f"src={dcm}", "format=dicom", f"out={out}"])
+    from advseg.cli.import_data import import_data
+
+    import_data(cfg)
+    rows_out = read_manifest(out)
+    assert rows_out[0]["crop"] == "5 10 105 120" and rows_out[0]["full_shape"] == "120 140"
+    img = cv2.imread(str(out / "images" / f"{rows_out[0]['id']}.png"), 0)
+    assert np.array_equal(img, frames[0][5:110, 10:130])
+
+
+def test_video_import_with_spacing_and_timestamps(tmp_path, recording):
+    frames, masks, rows, spacing = recording
+    video = tmp_path / "grab.mp4"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10, (frames[0].shape[1], frames[0].shape[0]))
+    for f in frames:
+        w.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
+    w.release()
+    names = [f"grab_f{i:05d}" for i in range(len(frames))]
+    ann = _lines_csv(tmp_path / "lines.csv", rows, names, spacing)
+    out = tmp_path / "out"
+    proc = _import(f"src={video}", "format=video", f"annotations={ann}", "annotation_format=lines_csv",
+                   f"pixel_spacing_mm=[{spacing[0]},{spacing[1]}]", "stride=2", f"out={out}")
+    assert proc.returncode == 0, proc.stderr
+    got_rows, got = _read_masks(out)
+    assert [int(r["frame"]) for r in got_rows] == [0, 2, 4]
+    assert [float(r["time_s"]) for r in got_rows] == pytest.approx([0.0, 0.2, 0.4])
+    for r, g in zip(got_rows, got):
+        assert _iou(g, masks[int(r["frame"])]) >= 0.95
+    # A video carries no spacing: without pixel_spacing_mm the import refuses, naming the key.
+    proc = _import(f"src={video}", "format=video", f"out={tmp_path / 'o2'}")
+    assert proc.returncode == 2 and "pixel_spacing_mm" in proc.stderr
+
+
+def _folder(tmp_path, frames):
+    d = tmp_path / "pngs"
+    d.mkdir()
+    names = []
+    for i, f in enumerate(frames):
+        cv2.imwrite(str(d / f"img{i:03d}.png"), f)
+        names.append(f"img{i:03d}.png")
+    return d, names
+
+
+def _contour(mask):
+    cs, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return max(cs, key=len)[:, 0, :].astype(float)
+
+
+def _rle_counts(mask):
+    flat = mask.T.ravel()
+    counts, prev, run = [], False, 0
+    for v in flat:
+        if v == prev:
+            run += 1
+        else:
+            counts.append(run)
+            prev, run = v, 1
+    counts.append(run)
+    return counts
+
+
+def _rle_string(counts):
+    """pycocotools' compressed RLE string (the encoder the decoder must invert)."""
+    out = []
+    for i, c in enumerate(counts):
+        x = c - counts[i - 2] if i > 2 else c
+        more = True
+        while more:
+            ch = x & 0x1F
+            x >>= 5
+            more = not ((x == 0 and not ch & 0x10) or (x == -1 and ch & 0x10))
+            if more:
+                ch |= 0x20
+            out.append(chr(ch + 48))
+    return "".join(out)
+
+
+def test_rle_decoding_both_encodings():
+    rng = np.random.default_rng(0)
+    m = rng.uniform(size=(13, 17)) > 0.6
+    counts = _rle_counts(m)
+    assert np.array_equal(rle_decode(counts, 13, 17), m)
+    assert np.array_equal(rle_decode(_rle_string(counts), 13, 17), m)
+
+
+@pytest.mark.parametrize("fmt", ["cvat_xml", "coco_json", "labelme"])
+def test_annotation_formats_round_trip(tmp_path, recording, fmt):
+    frames, masks, rows, spacing = recording
+    d, names = _folder(tmp_path, frames)
+    if fmt == "cvat_xml":
+        items = []
+        for i, (n, m, r) in enumerate(zip(names, masks, rows)):
+            if i % 2:  # polygons on odd frames, polylines with a width on even ones
+                pts = ";".join(f"{x},{y}" for x, y in _contour(m))
+                items.append(f'<image id="{i}" name="{n}"><polygon label="needle" points="{pts}"/></image>')
+            else:
+                width = float(r["needle_diameter_mm"]) / (0.5 * (spacing[0] + spacing[1]))
+                pts = f"{r['vis_start_col']},{r['vis_start_row']};{r['vis_end_col']},{r['vis_end_row']}"
+                items.append(f'<image id="{i}" name="{n}"><polyline label="needle" points="{pts}">'
+                             f'<attribute name="width">{width}</attribute></polyline></image>')
+        ann = tmp_path / "a.xml"
+        ann.write_text("<annotations>" + "".join(items) + "</annotations>")
+    elif fmt == "coco_json":
+        images = [{"id": i, "file_name": n, "height": m.shape[0], "width": m.shape[1]}
+                  for i, (n, m) in enumerate(zip(names, masks))]
+        anns = []
+        for i, m in enumerate(masks):
+            seg = ({"counts": _rle_string(_rle_counts(m)), "size": list(m.shape)} if i % 2
+                   else [_contour(m).ravel().tolist()])
+            anns.append({"id": i, "image_id": i, "category_id": 1, "segmentation": seg})
+        ann = tmp_path / "a.json"
+        ann.write_text(json.dumps({"images": images, "annotations": anns, "categories": [{"id": 1, "name": "needle"}]}))
+    else:
+        ann = tmp_path / "labelme"
+        ann.mkdir()
+        for i, (n, m) in enumerate(zip(names, masks)):
+            shape = {"label": "needle", "shape_type": "polygon", "points": _contour(m).tolist()}
+            (ann / f"{Path(n).stem}.json").write_text(json.dumps({"imagePath": n, "shapes": [shape]}))
+    out = tmp_path / "out"
+    proc = _import(f"src={d}", "format=folder", f"annotations={ann}", f"annotation_format={fmt}",
+                   f"pixel_spacing_mm=[{spacing[0]},{spacing[1]}]", f"out={out}")
+    assert proc.returncode == 0, proc.stderr
+    got_rows, got = _read_masks(out)
+    assert [r["id"] for r in got_rows] == [Path(n).stem for n in names]
+    for g, m in zip(got, masks):
+        assert _iou(g, m) >= 0.95
+
+
+def test_labelme_lines_are_the_rasterised_line(tmp_path, recording):
+    frames, _, _, spacing = recording
+    d, names = _folder(tmp_path, frames[:2])
+    ann = tmp_path / "lm"
+    ann.mkdir()
+    pts = [[10.0, 20.0], [60.0, 50.0], [120.0, 55.0]]
+    for n in names:
+        (ann / f"{Path(n).stem}.json").write_text(json.dumps(
+            {"imagePath": n, "shapes": [{"label": "n", "shape_type": "linestrip", "points": pts}]}))
+    out = tmp_path / "out"
+    proc = _import(f"src={d}", "format=folder", f"annotations={ann}", "annotation_format=labelme",
+                   "pixel_spacing_mm=[0.1,0.1]", "needle_width_mm=0.5", f"out={out}")
+    assert proc.returncode == 0, proc.stderr
+    _, got = _read_masks(out)
+    ref = line_mask(np.array(pts), 5.0, frames[0].shape)
+    # An independent rasterisation: every pixel centre within 2.5 px of one of the two segments.
+    yy, xx = np.mgrid[0:frames[0].shape[0], 0:frames[0].shape[1]]
+    near = np.zeros_like(ref)
+    for (ax, ay), (bx, by) in zip(pts[:-1], pts[1:]):
+        t = np.clip(((xx - ax) * (bx - ax) + (yy - ay) * (by - ay)) / ((bx - ax) ** 2 + (by - ay) ** 2), 0, 1)
+        near |= np.hypot(xx - ax - t * (bx - ax), yy - ay - t * (by - ay)) <= 2.5
+    assert np.array_equal(ref, near) and _iou(got[0], near) >= 0.95
+
+
+def test_unannotated_frames_skip_or_negative(tmp_path, recording):
+    frames, _, rows, spacing = recording
+    d, names = _folder(tmp_path, frames)
+    ann = _lines_csv(tmp_path / "l.csv", rows[:2], [Path(n).stem for n in names[:2]], spacing)
+    common = [f"src={d}", "format=folder", f"annotations={ann}", "annotation_format=lines_csv",
+              f"pixel_spacing_mm=[{spacing[0]},{spacing[1]}]"]
+    assert _import(*common, f"out={tmp_path / 'skip'}").returncode == 0
+    assert len(read_manifest(tmp_path / "skip")) == 2
+    assert _import(*common, "unannotated=negative", f"out={tmp_path / 'neg'}").returncode == 0
+    neg_rows, neg = _read_masks(tmp_path / "neg")
+    assert len(neg_rows) == len(frames) and not any(m.any() for m in neg[2:]) and neg[0].any()
+
+
+def test_malformed_inputs_are_named_and_nothing_is_written(tmp_path, recording):
+    frames, masks, rows, spacing = recording
+    good = _write_dicom(tmp_path / "good.dcm", frames, spacing).read_bytes()
+    trunc = tmp_path / "trunc.dcm"
+    trunc.write_bytes(good[: len(good) // 2])
+    out = tmp_path / "out"
+    proc = _import(f"src={trunc}", "format=dicom", f"out={out}")
+    assert proc.returncode == 2 and "trunc.dcm" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (out / "dataset.json").exists()
+
+    empty = tmp_path / "empty.mp4"
+    empty.write_bytes(b"\x00" * 100)
+    proc = _import(f"src={empty}", "format=video", "pixel_spacing_mm=[0.1,0.1]", f"out={out}")
+    assert proc.returncode == 2 and "empty.mp4" in proc.stderr
+    assert not (out / "dataset.json").exists()
+
+    d, names = _folder(tmp_path, frames[:2])
+    missing = tmp_path / "missing.json"
+    missing.write_text(json.dumps({"images": [{"id": 0, "file_name": "ghost.png"}],
+                                   "annotations": [{"id": 0, "image_id": 0, "segmentation": [[1, 1, 5, 1, 5, 5]]}]}))
+    proc = _import(f"src={d}", "format=folder", f"annotations={missing}", "annotation_format=coco_json",
+                   "pixel_spacing_mm=[0.1,0.1]", f"out={out}")
+    assert proc.returncode == 2 and "ghost" in proc.stderr and "missing.json" in proc.stderr
+    assert not (out / "dataset.json").exists()
+
+    two = tmp_path / "two.xml"
+    two.write_text(f'<annotations><image id="0" name="{names[0]}"><polygon points="1,1;5,5"/></image></annotations>')
+    proc = _import(f"src={d}", "format=folder", f"annotations={two}", "annotation_format=cvat_xml",
+                   "pixel_spacing_mm=[0.1,0.1]", f"out={out}")
+    assert proc.returncode == 2 and "two.xml" in proc.stderr and "2 point(s)" in proc.stderr
+    assert not (out / "dataset.json").exists() and not list(out.glob(".staging-*"))
