@@ -312,3 +312,39 @@ def test_malformed_inputs_are_named_and_nothing_is_written(tmp_path, recording):
                    "pixel_spacing_mm=[0.1,0.1]", f"out={out}")
     assert proc.returncode == 2 and "two.xml" in proc.stderr and "2 point(s)" in proc.stderr
     assert not (out / "dataset.json").exists() and not list(out.glob(".staging-*"))
+
+
+def test_predict_reproduces_eval_per_frame(tmp_path, tiny_run, sim_dataset):
+    """predict.py on a recording gives eval.py's tip and angle for every frame (same model, same code)."""
+    from advseg.cli.predict import predict
+    from advseg.evaluation import evaluate
+
+    ckpt = tiny_run / "checkpoints" / "last.ckpt"
+    spacing = json.loads((sim_dataset / "dataset.json").read_text())["pixel_spacing_mm"]
+    ev = tmp_path / "eval"
+    evaluate(compose_cfg("eval", [f"ckpt_path={ckpt}", f"data.root={sim_dataset}", f"paths.output_dir={ev}",
+                                  "n_overlays=0", "threshold=0.3"]))
+    pr = tmp_path / "pred"
+    summary = predict(compose_cfg("predict", [f"ckpt_path={ckpt}", f"src={sim_dataset / 'images'}", "format=folder",
+                                              f"pixel_spacing_mm=[{spacing[0]},{spacing[1]}]", "threshold=0.3",
+                                              f"paths.output_dir={pr}"]))
+    ev_rows = list(csv.DictReader((ev / "per_image.csv").open()))
+    pr_rows = list(csv.DictReader((pr / "needle.csv").open()))
+    assert len(pr_rows) == len(ev_rows) == summary["n_frames"]
+    found = 0
+    for e, p in zip(ev_rows, pr_rows):
+        assert bool(int(p["found"])) == (e.get("pred_tip_row", "") != "")
+        if int(p["found"]):
+            found += 1
+            assert float(p["tip_row"]) == pytest.approx(float(e["pred_tip_row"]))
+            assert float(p["tip_col"]) == pytest.approx(float(e["pred_tip_col"]))
+            assert float(p["angle_deg"]) == pytest.approx(float(e["pred_angle_deg"]))
+    assert found > 0
+    cap = cv2.VideoCapture(str(pr / "overlay_images.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == len(pr_rows)
+    assert (pr / "length.png").stat().st_size > 0
+    # An existing result is not overwritten.
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "predict.py"), f"ckpt_path={ckpt}",
+                           f"src={sim_dataset / 'images'}", "format=folder", "pixel_spacing_mm=[0.1,0.1]",
+                           f"paths.output_dir={pr}"], capture_output=True, text=True, env=ENV, check=False)
+    assert proc.returncode == 2 and "needle.csv" in proc.stderr

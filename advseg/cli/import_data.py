@@ -38,7 +38,8 @@ def _frame_id(rec: Recording, index: int, name: str | None) -> str:
     return Path(name).stem if rec.kind == "folder" and name else f"{rec.path.stem}_f{index:05d}"
 
 
-def _spacing(cfg: DictConfig, recs: list[Recording]) -> tuple[float, float]:
+def recording_spacing(cfg: DictConfig, recs: list[Recording]) -> tuple[float, float]:
+    """``pixel_spacing_mm`` when given, else the recordings' own (DICOM); refused when unknown."""
     given = to_plain(cfg.get("pixel_spacing_mm"))
     if given is not None:
         if not (isinstance(given, list) and len(given) == 2 and all(
@@ -84,7 +85,7 @@ def import_data(cfg: DictConfig) -> Path:
         ann = parse_annotations(cfg.annotations, str(cfg.annotation_format), problems)
     if problems:
         raise DatasetError(Path(cfg.src), problems, what="import source")
-    spacing = _spacing(cfg, recs)
+    spacing = recording_spacing(cfg, recs)
     width_px = float(cfg.needle_width_mm) / (0.5 * (spacing[0] + spacing[1]))
     used: set[str] = set()
 

@@ -77,12 +77,13 @@ def run_monitor(cfg: DictConfig) -> dict:
                        detected=bool(after), false_alarms=sum(1 for f in flags if f < onset),
                        scenario=to_dict(cfg.scenario))
     write_json(out / "summary.json", summary)
-    _plot(rows, summary, out / "monitor.png")
+    plot_monitor(rows, summary, out / "monitor.png")
     print(json.dumps(summary, indent=2))
     return summary
 
 
-def _plot(rows: list[dict], summary: dict, path: Path) -> None:
+def plot_monitor(rows: list[dict], summary: dict, path: Path) -> None:
+    """Shaft length, its ring-buffer mean and the monitor's flags per frame."""
     import matplotlib
 
     matplotlib.use("Agg")

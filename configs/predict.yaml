@@ -1,0 +1,30 @@
+# python scripts/predict.py ckpt_path=RUN/checkpoints/best.ckpt src=VIDEO|DICOM|DIR format=video|dicom|folder paths.output_dir=OUT
+# Streams a recording through the model, needle determination and the misalignment monitor.
+defaults:
+  - _self_
+  - paths: default
+  - needle: default
+  - misalignment: default
+  - override hydra/job_logging: stdout
+
+task_name: predict
+ckpt_path: ???
+src: ???
+format: video              # dicom | video | folder (PNG frames)
+pixel_spacing_mm: null     # [row_mm, col_mm]: required for video and folders (DICOM carries its own)
+stride: 1
+start_s: null
+end_s: null
+threshold: null            # null: the run's validation threshold
+crop: null                 # null: the run's data.crop; auto: segment only the imaging field
+device: cpu
+video: true                # write overlay_<recording>.mp4
+fps: 10
+overwrite: false
+
+hydra:
+  run:
+    dir: ${paths.output_dir}
+  output_subdir: null
+  job:
+    chdir: false
