@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,7 +11,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from .checkpoint import load_state_into, load_training_checkpoint
+from .checkpoint import CheckpointError, load_state_into, load_training_checkpoint
 from .data.crop import CROP_MODES, CropBox, find_imaging_region
 from .data.datamodule import normalise
 from .data.letterbox import Letterbox, LetterboxParams
@@ -27,15 +28,73 @@ class Prediction:
     crop: CropBox  # the part of the frame the network saw (the whole frame without crop=auto)
 
 
-class Segmenter:
-    """[Crop to the imaging field] -> normalise -> letterbox -> generator -> sigmoid -> back to the
-    native grid -> threshold. With ``crop="auto"`` the result is placed back into the full frame."""
+def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """IoU of two boolean masks (1.0 when both are empty)."""
+    union = np.logical_or(a, b).sum()
+    return float(np.logical_and(a, b).sum() / union) if union else 1.0
 
-    def __init__(self, generator: nn.Module, letterbox: Letterbox, normalisation: str = "minmax",
-                 threshold: float = 0.5, device: str = "cpu", crop: str = "none"):
+
+class ExportedNetwork:
+    """An exported generator (ONNX Runtime, OpenVINO or TorchScript) behind one ``__call__``."""
+
+    def __init__(self, path: Path, fmt: str, threads: int | None = None):
+        self.path, self.format = path, fmt
+        try:
+            if fmt == "onnx":
+                import onnxruntime as ort
+
+                opts = ort.SessionOptions()
+                if threads:
+                    opts.intra_op_num_threads = threads
+                self._sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+                self.input_shape = tuple(self._sess.get_inputs()[0].shape[-2:])
+            elif fmt == "openvino":
+                import openvino as ov
+
+                core = ov.Core()
+                if threads:
+                    core.set_property("CPU", {"INFERENCE_NUM_THREADS": int(threads)})
+                model = core.read_model(str(path))
+                self.input_shape = tuple(int(d) for d in model.inputs[0].get_partial_shape()[-2:].to_shape())
+                self._compiled = core.compile_model(model, "CPU")
+            elif fmt == "torchscript":
+                self._module = torch.jit.load(str(path), map_location="cpu").eval()
+                self.input_shape = None
+            else:
+                raise ValueError(f"unknown export format {fmt!r}")
+        except ImportError as e:
+            raise CheckpointError(f"model={path}: format {fmt} needs the export extra (pip install -e '.[export]'): "
+                                  f"{e}") from None
+        except Exception as e:  # each runtime raises its own kinds on a truncated or foreign file
+            first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+            raise CheckpointError(f"model={path}: not a readable {fmt} model ({first[:160]})") from None
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        if self.format == "onnx":
+            return self._sess.run(None, {"image": x})[0]
+        if self.format == "openvino":
+            return np.asarray(self._compiled(x)[0])
+        with torch.inference_mode():
+            return self._module(torch.from_numpy(x)).numpy()
+
+
+class Segmenter:
+    """[Crop to the imaging field] -> normalise -> letterbox -> network -> sigmoid -> back to the
+    native grid -> threshold. With ``crop="auto"`` the result is placed back into the full frame.
+
+    The network is a PyTorch generator (a checkpoint) or an :class:`ExportedNetwork`
+    (:meth:`from_model` on ``scripts/export.py`` output); pre- and post-processing are the same.
+    """
+
+    def __init__(self, generator: nn.Module | None, letterbox: Letterbox, normalisation: str = "minmax",
+                 threshold: float = 0.5, device: str = "cpu", crop: str = "none",
+                 network: ExportedNetwork | None = None):
         if crop not in CROP_MODES:
             raise ValueError(f"crop={crop!r}: must be one of {list(CROP_MODES)}")
-        self.generator = generator.to(device).eval()
+        if (generator is None) == (network is None):
+            raise ValueError("Segmenter needs exactly one of a generator and an exported network")
+        self.generator = generator.to(device).eval() if generator is not None else None
+        self.network = network
         self.letterbox, self.normalisation, self.threshold = letterbox, normalisation, float(threshold)
         self.crop = crop
         self.device = torch.device(device)
@@ -56,6 +115,33 @@ class Segmenter:
         thr = threshold if threshold is not None else (hp.get("val") or {}).get("threshold", 0.5)
         return cls(generator, lb, pre.get("normalisation", "minmax"), thr, device, crop or pre.get("crop") or "none")
 
+    @classmethod
+    def from_model(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
+                   crop: str | None = None, threads: int | None = None) -> "Segmenter":
+        """A checkpoint (``.ckpt``) or an export: its ``model.json`` or the model file next to it."""
+        path = Path(str(path))
+        if path.suffix == ".ckpt":
+            return cls.from_checkpoint(path, device, threshold, crop)
+        sidecar = path if path.suffix == ".json" else path.parent / "model.json"
+        if not sidecar.is_file():
+            raise CheckpointError(f"model={path}: no model.json beside it (export with scripts/export.py)")
+        try:
+            spec = json.loads(sidecar.read_text())
+            fmt, file = spec["format"], sidecar.parent / spec["file"]
+            size, multiple = spec["image_size"], int(spec["multiple"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+            raise CheckpointError(f"model={sidecar}: not an AdvSeg export description ({type(e).__name__}: {e})") from None
+        if not file.is_file():
+            raise CheckpointError(f"model={sidecar}: its model file {file} is missing")
+        net = ExportedNetwork(file, fmt, threads)
+        want = tuple(int(v) for v in spec.get("input_shape", []))
+        if net.input_shape is not None and all(isinstance(v, int) for v in net.input_shape) and net.input_shape != want:
+            raise CheckpointError(f"model={file}: input {list(net.input_shape)} does not match {sidecar.name}'s "
+                                  f"input_shape {list(want)}")
+        thr = threshold if threshold is not None else float(spec.get("threshold", 0.5))
+        return cls(None, Letterbox(tuple(size), multiple), spec.get("normalisation", "minmax"), thr, device,
+                   crop or spec.get("crop") or "none", network=net)
+
     def _sync(self) -> None:
         if self.device.type == "cuda":
             torch.cuda.synchronize()
@@ -75,10 +161,13 @@ class Segmenter:
         xt, p = self.prepare(box.crop(image))
         self._sync()
         t1 = time.perf_counter()
-        logits = self.generator(xt)
-        self._sync()
+        if self.network is not None:
+            prob = 1.0 / (1.0 + np.exp(-self.network(xt.cpu().numpy())[0, 0].astype(np.float32)))
+        else:
+            logits = self.generator(xt)
+            self._sync()
+            prob = torch.sigmoid(logits)[0, 0].float().cpu().numpy()
         t2 = time.perf_counter()
-        prob = torch.sigmoid(logits)[0, 0].float().cpu().numpy()
         prob = box.uncrop(self.letterbox.to_native(prob, p, nearest=False).astype(np.float32))
         mask = prob > self.threshold
         t3 = time.perf_counter()

@@ -8,6 +8,7 @@ defaults:
 
 task_name: eval
 ckpt_path: null
+model: null          # an export (scripts/export.py: EXPORT/model.json) instead of a checkpoint
 predictions_dir: null
 data:
   root: ???

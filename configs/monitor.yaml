@@ -11,6 +11,7 @@ task_name: monitor
 source: sim          # sim: a simulated insertion with a misalignment event; folder: frames in file-name order
 folder: null         # a dataset folder (masks used unless ckpt_path is given)
 ckpt_path: null      # segment the frames with a trained model instead of using ground-truth masks
+model: null          # or with an export (scripts/export.py: EXPORT/model.json)
 device: cpu
 scenario:
   frames: 80

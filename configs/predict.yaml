@@ -1,4 +1,4 @@
-# python scripts/predict.py ckpt_path=RUN/checkpoints/best.ckpt src=VIDEO|DICOM|DIR format=video|dicom|folder paths.output_dir=OUT
+# python scripts/predict.py ckpt_path=RUN/checkpoints/best.ckpt|model=EXPORT/model.json src=VIDEO|DICOM|DIR format=video|dicom|folder paths.output_dir=OUT
 # Streams a recording through the model, needle determination and the misalignment monitor.
 defaults:
   - _self_
@@ -8,7 +8,8 @@ defaults:
   - override hydra/job_logging: stdout
 
 task_name: predict
-ckpt_path: ???
+ckpt_path: null           # a training checkpoint, or
+model: null               # an export (scripts/export.py: EXPORT/model.json)
 src: ???
 format: video              # dicom | video | folder (PNG frames)
 pixel_spacing_mm: null     # [row_mm, col_mm]: required for video and folders (DICOM carries its own)

@@ -15,7 +15,7 @@ LAYERS = [
     {"data", "metrics", "models", "losses", "report"},
     {"sim", "needle"},
     {"inference", "training", "robot"},
-    {"evaluation", "explain", "tune"},
+    {"evaluation", "explain", "tune", "export"},
     {"cli"},
 ]
 LAYER_OF = {name: i for i, names in enumerate(LAYERS) for name in names}

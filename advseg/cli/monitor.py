@@ -44,10 +44,10 @@ def run_monitor(cfg: DictConfig) -> dict:
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     segmenter = None
-    if cfg.get("ckpt_path"):
+    if cfg.get("ckpt_path") or cfg.get("model"):
         from ..inference import Segmenter
 
-        segmenter = Segmenter.from_checkpoint(cfg.ckpt_path, device=str(cfg.get("device", "cpu")))
+        segmenter = Segmenter.from_model(cfg.get("model") or cfg.ckpt_path, device=str(cfg.get("device", "cpu")))
     frames = _frames_from_sim(cfg) if cfg.source == "sim" else _frames_from_folder(cfg)
     mon = None
     rows = []

@@ -49,11 +49,13 @@ def predict(cfg: DictConfig) -> dict:
     out = Path(cfg.paths.output_dir)
     if (out / "needle.csv").exists() and not cfg.get("overwrite", False):
         raise FileExistsError(f"{out / 'needle.csv'} exists; pass overwrite=true or another paths.output_dir")
+    if not (cfg.get("model") or cfg.get("ckpt_path")):
+        raise ValueError("give ckpt_path=RUN/checkpoints/best.ckpt or model=EXPORT/model.json")
     kind = str(cfg.format)
     recs = [open_recording(p, kind) for p in find_recordings(cfg.src, kind)]
     spacing = recording_spacing(cfg, recs)
-    seg = Segmenter.from_checkpoint(cfg.ckpt_path, device=str(cfg.get("device", "cpu")),
-                                    threshold=cfg.get("threshold"), crop=cfg.get("crop"))
+    seg = Segmenter.from_model(cfg.get("model") or cfg.ckpt_path, device=str(cfg.get("device", "cpu")),
+                               threshold=cfg.get("threshold"), crop=cfg.get("crop"))
     needle_cfg = DetectionConfig(**to_dict(cfg.needle))
     mon_cfg = MonitorConfig(**to_dict(cfg.misalignment))
     out.mkdir(parents=True, exist_ok=True)
@@ -99,7 +101,7 @@ def predict(cfg: DictConfig) -> dict:
     summary = {"n_frames": len(rows), "found_frames": int(sum(1 for r in rows if r["visible_length_mm"] > 0)),
                "flagged_frames": int(sum(r["misaligned"] for r in rows)), "wall_s": wall,
                "frames_per_s": len(rows) / wall if wall > 0 else None, "pixel_spacing_mm": list(spacing),
-               "ckpt_path": str(cfg.ckpt_path), "sources": [r.path.name for r in recs]}
+               "model": str(cfg.get("model") or cfg.ckpt_path), "sources": [r.path.name for r in recs]}
     write_json(out / "summary.json", summary)
     print(f"{len(rows)} frames, needle found in {summary['found_frames']}, flagged {summary['flagged_frames']}: "
           f"{out / 'needle.csv'}, {out}/overlay_*.mp4, {out / 'length.png'}")

@@ -72,11 +72,13 @@ def evaluate(cfg: DictConfig) -> dict:
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
 
-    ckpt, pred_dir = cfg.get("ckpt_path"), cfg.get("predictions_dir")
-    if bool(ckpt) == bool(pred_dir):
-        raise ValueError("give exactly one of ckpt_path=RUN/checkpoints/best.ckpt or predictions_dir=DIR")
+    ckpt = cfg.get("model") or cfg.get("ckpt_path")
+    pred_dir = cfg.get("predictions_dir")
+    if sum(bool(v) for v in (cfg.get("model"), cfg.get("ckpt_path"), pred_dir)) != 1:
+        raise ValueError("give exactly one of ckpt_path=RUN/checkpoints/best.ckpt, model=EXPORT/model.json or "
+                         "predictions_dir=DIR")
     splits_file = data.get("splits_file")
-    if splits_file is None and ckpt:
+    if splits_file is None and ckpt and str(ckpt).endswith(".ckpt"):
         candidate = Path(ckpt).resolve().parent.parent / "splits.json"
         splits_file = candidate if candidate.exists() else None
     ids = select_ids(root, data.get("split", "all"), Path(splits_file) if splits_file else None)
@@ -86,8 +88,8 @@ def evaluate(cfg: DictConfig) -> dict:
     if ckpt:
         from ..inference import Segmenter
 
-        segmenter = Segmenter.from_checkpoint(ckpt, device=str(cfg.get("device", "cpu")),
-                                              threshold=cfg.get("threshold"), crop=cfg.get("crop"))
+        segmenter = Segmenter.from_model(ckpt, device=str(cfg.get("device", "cpu")),
+                                         threshold=cfg.get("threshold"), crop=cfg.get("crop"))
     else:
         preds = list_stems(Path(pred_dir))
         missing = [i for i in ids if i not in preds]

@@ -1,0 +1,144 @@
+"""Export a trained generator for deployment: ONNX, OpenVINO IR or TorchScript, plus ``model.json``.
+
+``model.json`` holds what inference needs besides the weights (input size, letterbox multiple,
+normalisation, threshold, crop mode, the training data's pixel spacing, the run's commit) and the
+export check: the exported model and the checkpoint are run on sample frames and the largest
+probability difference and the thresholded masks' IoU are recorded. An export that disagrees
+with its checkpoint is deleted and refused.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .checkpoint import load_training_checkpoint
+from .jsonio import write_json
+
+FORMATS = {"onnx": "model.onnx", "openvino": "model.xml", "torchscript": "model.pt"}
+SIDECAR = "model.json"
+TOLERANCE = {False: 1e-3, True: 2e-2}  # max |p_export - p_checkpoint| for fp32 / fp16
+
+
+class ExportError(ValueError):
+    """An export that fails or disagrees with its checkpoint; the message names the file."""
+
+
+def input_shape(pre: dict[str, Any]) -> tuple[int, int]:
+    """The network's input (rows, cols): ``image_size`` padded up to ``multiple``."""
+    size, m = pre.get("image_size"), int(pre.get("multiple", 32))
+    if not size:
+        raise ExportError("export needs a run trained with a fixed data.image_size (the letterbox size)")
+    return tuple(-(-int(s) // m) * m for s in size)
+
+
+def _run_info(ckpt_path: Path) -> dict[str, Any]:
+    """Training pixel spacing and commit, from the run folder when it is there."""
+    run = ckpt_path.resolve().parent.parent
+    info: dict[str, Any] = {"pixel_spacing_mm": None, "commit": None}
+    meta = run / "meta.json"
+    if meta.is_file():
+        m = json.loads(meta.read_text())
+        info["commit"] = m.get("git_commit") or m.get("commit")
+    cfg = run / "config.yaml"
+    if cfg.is_file():
+        from omegaconf import OmegaConf
+
+        root = OmegaConf.load(cfg).get("data", {}).get("root")
+        ds = Path(str(root)) / "dataset.json" if root else None
+        if ds is not None and ds.is_file():
+            info["pixel_spacing_mm"] = json.loads(ds.read_text()).get("pixel_spacing_mm")
+    return info
+
+
+def sample_frames(shape: tuple[int, int], n: int = 4, seed: int = 0) -> list[np.ndarray]:
+    """Simulated frames with a needle, to compare an export with its checkpoint."""
+    from .sim import Renderer, SimConfig, plan_insertion, render_sweep
+
+    cfg = SimConfig.from_dict({"insertion": {"no_needle_fraction": 0.0, "misaligned_fraction": 0.0}})
+    r = Renderer(cfg, *shape)
+    rng = np.random.default_rng(seed)
+    return [f.image for f in render_sweep(plan_insertion(rng, cfg, "check", n), r, rng)]
+
+
+def _export(generator: torch.nn.Module, fmt: str, path: Path, x: torch.Tensor, fp16: bool) -> None:
+    if fmt == "torchscript":
+        with torch.no_grad():
+            traced = torch.jit.trace(generator, x)
+        traced.save(str(path))
+        return
+    onnx_path = path if fmt == "onnx" else path.with_suffix(".onnx")
+    try:
+        torch.onnx.export(generator, (x,), str(onnx_path), input_names=["image"], output_names=["logits"],
+                          dynamic_axes={"image": {0: "batch"}, "logits": {0: "batch"}}, opset_version=17,
+                          dynamo=False)
+    except ImportError as e:
+        raise ExportError(f"format=onnx needs the export extra (pip install -e '.[export]'): {e}") from None
+    if fmt == "openvino":
+        try:
+            import openvino as ov
+        except ImportError:
+            raise ExportError("format=openvino needs the export extra (pip install -e '.[export]')") from None
+        ov.save_model(ov.convert_model(str(onnx_path)), str(path), compress_to_fp16=fp16)
+        onnx_path.unlink()
+
+
+def export_model(ckpt_path: str | Path, fmt: str, out: str | Path, fp16: bool = False, n_check: int = 4) -> Path:
+    """Export the generator of ``ckpt_path`` to ``out/model.*`` + ``out/model.json``; returns the JSON's path."""
+    from .inference import Segmenter, mask_iou
+
+    if fmt not in FORMATS:
+        raise ExportError(f"format={fmt!r}: must be one of {list(FORMATS)}")
+    if fp16 and fmt != "openvino":
+        raise ExportError(f"fp16=true is supported for format=openvino (weights compressed to fp16), not {fmt}")
+    ckpt_path, out = Path(ckpt_path), Path(out)
+    ckpt = load_training_checkpoint(ckpt_path)
+    hp = ckpt["hyper_parameters"]
+    pre = dict(hp.get("preprocess") or {})
+    shape = input_shape(pre)
+    eager = Segmenter.from_checkpoint(ckpt_path)
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / FORMATS[fmt]
+    if target.exists() or (out / SIDECAR).exists():
+        raise FileExistsError(f"{out} already holds an export ({target.name}); choose another paths.output_dir")
+    x = torch.zeros(1, 1, *shape)
+    try:
+        _export(eager.generator.cpu().eval(), fmt, target, x, fp16)
+        spec = {"format": fmt, "file": target.name, "input_shape": list(shape), "image_size": pre.get("image_size"),
+                "multiple": int(pre.get("multiple", 32)), "normalisation": pre.get("normalisation", "minmax"),
+                "crop": pre.get("crop") or "none", "threshold": eager.threshold, "fp16": bool(fp16),
+                "generator": {k: v for k, v in hp["generator"].items() if k not in ("encoder_weights", "init")},
+                "source_checkpoint": str(ckpt_path), **_run_info(ckpt_path)}
+        (out / SIDECAR).write_text(json.dumps(spec))
+        exported = Segmenter.from_model(out / SIDECAR)
+        diffs, ious = [], []
+        for img in sample_frames(tuple(int(s) for s in (pre.get("image_size") or shape)), n_check):
+            a, b = eager.predict(img), exported.predict(img)
+            diffs.append(float(np.abs(a.prob - b.prob).max()))
+            ious.append(mask_iou(a.mask, b.mask))
+        spec["check"] = {"frames": len(diffs), "max_abs_prob_diff": max(diffs), "min_mask_iou": min(ious)}
+        if max(diffs) > TOLERANCE[bool(fp16)]:
+            raise ExportError(f"{target}: differs from {ckpt_path} by {max(diffs):.2e} in probability "
+                              f"(tolerance {TOLERANCE[bool(fp16)]:.0e}); export removed")
+        write_json(out / SIDECAR, spec)
+    except Exception:
+        for p in (target, out / SIDECAR, target.with_suffix(".bin"), target.with_suffix(".onnx")):
+            if p.exists():
+                p.unlink()
+        raise
+    return out / SIDECAR
+
+
+def export_cli(cfg) -> Path:
+    """``scripts/export.py``: export, check and print where the files are."""
+    path = export_model(cfg.ckpt_path, str(cfg.format), cfg.paths.output_dir, bool(cfg.get("fp16", False)),
+                        int(cfg.get("n_check", 4)))
+    spec = json.loads(path.read_text())
+    print(f"exported {spec['file']} ({spec['format']}, input {spec['input_shape']}) to {path.parent}; checked on "
+          f"{spec['check']['frames']} frames: max |dp| {spec['check']['max_abs_prob_diff']:.2e}, mask IoU >= "
+          f"{spec['check']['min_mask_iou']:.4f}. Run it with model={path}")
+    return path

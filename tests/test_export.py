@@ -1,0 +1,81 @@
+"""scripts/export.py and Segmenter backends: ONNX Runtime, OpenVINO and TorchScript agree with the checkpoint."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from advseg.checkpoint import CheckpointError
+from advseg.export import export_model, sample_frames
+from advseg.inference import Segmenter, mask_iou
+from advseg.needle import find_needle
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "NO_ALBUMENTATIONS_UPDATE": "1", "PYTHONPATH": str(ROOT)}
+
+
+@pytest.fixture(scope="module")
+def exports(tiny_run, tmp_path_factory):
+    ckpt = tiny_run / "checkpoints" / "last.ckpt"
+    base = tmp_path_factory.mktemp("exports")
+    return ckpt, {fmt: export_model(ckpt, fmt, base / fmt) for fmt in ("onnx", "openvino", "torchscript")}
+
+
+@pytest.mark.parametrize("fmt", ["onnx", "openvino", "torchscript"])
+def test_export_agrees_with_the_checkpoint(exports, fmt):
+    ckpt, paths = exports
+    spec = json.loads(paths[fmt].read_text())
+    assert spec["format"] == fmt and spec["check"]["max_abs_prob_diff"] < 1e-3 and spec["input_shape"] == [64, 64]
+    eager, exported = Segmenter.from_checkpoint(ckpt, threshold=0.3), Segmenter.from_model(paths[fmt], threshold=0.3)
+    assert exported.network is not None and exported.generator is None
+    spacing = (0.08, 0.08)
+    for img in sample_frames((120, 130), n=4, seed=3):
+        a, b = eager.predict(img), exported.predict(img)
+        assert a.prob.shape == b.prob.shape == img.shape
+        assert np.abs(a.prob - b.prob).max() < 1e-3
+        assert mask_iou(a.mask, b.mask) >= 0.99
+        na, nb = find_needle(a.mask, spacing), find_needle(b.mask, spacing)
+        assert (na is None) == (nb is None)
+        if na is not None:
+            assert np.hypot(*(np.array(na.tip) - np.array(nb.tip))) <= 1.0
+
+
+def test_corrupt_or_mismatched_export_is_refused(exports, tmp_path):
+    _, paths = exports
+    src = paths["onnx"].parent
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "model.onnx").write_bytes((src / "model.onnx").read_bytes()[:500])
+    (bad / "model.json").write_text((src / "model.json").read_text())
+    with pytest.raises(CheckpointError, match="model.onnx"):
+        Segmenter.from_model(bad / "model.json")
+    spec = json.loads((src / "model.json").read_text())
+    spec["input_shape"] = [96, 96]
+    mism = tmp_path / "mism"
+    mism.mkdir()
+    (mism / "model.onnx").write_bytes((src / "model.onnx").read_bytes())
+    (mism / "model.json").write_text(json.dumps(spec))
+    with pytest.raises(CheckpointError, match="does not match"):
+        Segmenter.from_model(mism / "model.json")
+    with pytest.raises(CheckpointError, match="no model.json"):
+        Segmenter.from_model(tmp_path / "nowhere" / "model.onnx")
+
+
+def test_eval_and_export_cli_accept_exports(exports, sim_dataset, tmp_path):
+    ckpt, paths = exports
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "eval.py"), f"model={paths['onnx']}",
+                           f"data.root={sim_dataset}", f"paths.output_dir={tmp_path / 'ev'}", "n_overlays=0"],
+                          capture_output=True, text=True, env=ENV, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((tmp_path / "ev" / "metrics.json").read_text())["n_frames"] > 0
+    # Exporting into a folder that holds an export is refused, naming it; nothing changes.
+    before = paths["onnx"].read_bytes()
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "export.py"), f"ckpt_path={ckpt}", "format=onnx",
+                           f"paths.output_dir={paths['onnx'].parent}"], capture_output=True, text=True, env=ENV,
+                          check=False)
+    assert proc.returncode == 2 and "already holds an export" in proc.stderr
+    assert paths["onnx"].read_bytes() == before
