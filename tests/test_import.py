@@ -45,7 +45,11 @@ def recording(tmp_path_factory):
 def _write_dicom(path: Path, frames, spacing, region=None, frame_time_ms=50.0, photometric="MONOCHROME2"):
     from pydicom.dataset import Dataset, FileMetaDataset
     from pydicom.sequence import Sequence
-    from pydicom.uid import ExplicitVRLittleEndian, UltrasoundMultiFrameImageStorage, generate_uid
+    from pydicom.uid import (
+        ExplicitVRLittleEndian,
+        UltrasoundMultiFrameImageStorage,
+        generate_uid,
+    )
 
     meta = FileMetaDataset()
     meta.MediaStorageSOPClassUID = UltrasoundMultiFrameImageStorage

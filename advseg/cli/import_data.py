@@ -21,7 +21,13 @@ from ..data.check import check_dataset
 from ..data.crop import CropBox, find_imaging_region
 from ..data.format import DatasetError, write_dataset
 from ..data.importers.annotations import FORMATS, parse_annotations, rasterise
-from ..data.importers.sources import Recording, SourceError, find_recordings, open_recording, selected
+from ..data.importers.sources import (
+    Recording,
+    SourceError,
+    find_recordings,
+    open_recording,
+    selected,
+)
 
 CROPS = ("region", "auto", "none")
 UNANNOTATED = ("skip", "negative")

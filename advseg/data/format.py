@@ -136,6 +136,14 @@ def read_png(path: Path) -> np.ndarray:
     return img
 
 
+def is_colour(img: np.ndarray) -> bool:
+    """More than one channel, and the channels differ (a grey frame saved as RGB is not colour)."""
+    if img.ndim != 3 or img.shape[2] == 1:
+        return False
+    c = img[..., :3]
+    return not (np.array_equal(c[..., 0], c[..., 1]) and np.array_equal(c[..., 0], c[..., -1]))
+
+
 def to_unit_float(img: np.ndarray) -> np.ndarray:
     """Grayscale 8/16-bit image -> float32 in [0, 1] by its bit depth."""
     scale = 65535.0 if img.dtype == np.uint16 else 255.0

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..data.crop import CROP_MODES, CropBox, find_imaging_region
-from ..data.format import DatasetError, read_png
+from ..data.format import DatasetError, is_colour, read_png
 from .config import BackgroundConfig
 
 LIBRARY = Path(__file__).resolve().parents[1] / "assets" / "backgrounds"
@@ -45,13 +45,12 @@ def library_sources() -> dict[str, dict]:
 
 def _as_gray(img: np.ndarray, path: Path, problems: list[str]) -> np.ndarray | None:
     """8-bit grayscale; a colour file (channels that differ) is a problem, not silently converted."""
+    if is_colour(img):
+        problems.append(f"{path}: colour image ({img.shape[2]} channels that differ); backgrounds are grayscale "
+                        "B-mode frames")
+        return None
     if img.ndim == 3:
-        chans = img[..., :3]
-        if not (np.array_equal(chans[..., 0], chans[..., 1]) and np.array_equal(chans[..., 0], chans[..., 2])):
-            problems.append(f"{path}: colour image ({img.shape[2]} channels that differ); backgrounds are grayscale "
-                            "B-mode frames")
-            return None
-        img = chans[..., 0]
+        img = img[..., 0]
     if img.dtype == np.uint16:
         img = (img // 257).astype(np.uint8)
     return img

@@ -23,7 +23,7 @@ from torch.utils.data import DataLoader, Dataset
 from ..config import ConfigError, check_number, check_size, to_dict
 from ..data.crop import CROP_MODES, find_imaging_region
 from ..data.datamodule import normalise
-from ..data.format import DatasetError, is_frame_file, read_png
+from ..data.format import DatasetError, is_colour, is_frame_file, read_png
 from ..data.letterbox import Letterbox
 from ..jsonio import write_json
 from ..models import build_generator
@@ -46,7 +46,7 @@ def unlabelled_frames(root: Path) -> list[Path]:
         except ValueError as e:
             problems.append(str(e))
             continue
-        if img.ndim == 3 and not (np.array_equal(img[..., 0], img[..., 1]) and np.array_equal(img[..., 0], img[..., -1])):
+        if is_colour(img):
             problems.append(f"{p}: colour image; B-mode frames are grayscale")
     if problems:
         raise DatasetError(folder, problems, what="pretraining folder")
