@@ -352,3 +352,32 @@ def test_predict_reproduces_eval_per_frame(tmp_path, tiny_run, sim_dataset):
                            f"src={sim_dataset / 'images'}", "format=folder", "pixel_spacing_mm=[0.1,0.1]",
                            f"paths.output_dir={pr}"], capture_output=True, text=True, env=ENV, check=False)
     assert proc.returncode == 2 and "needle.csv" in proc.stderr
+
+
+def test_single_frame_rgb_dicom_with_pixel_spacing(tmp_path, recording):
+    """RGB pixels become grey (ITU-R 601 luma); PixelSpacing is used when there is no ultrasound region."""
+    from pydicom.dataset import Dataset, FileMetaDataset
+    from pydicom.uid import ExplicitVRLittleEndian, UltrasoundImageStorage, generate_uid
+
+    frames, _, _, _ = recording
+    rgb = np.stack([frames[0], np.roll(frames[0], 3, axis=1), frames[0] // 2], axis=-1).astype(np.uint8)
+    meta = FileMetaDataset()
+    meta.MediaStorageSOPClassUID, meta.MediaStorageSOPInstanceUID = UltrasoundImageStorage, generate_uid()
+    meta.TransferSyntaxUID = ExplicitVRLittleEndian
+    ds = Dataset()
+    ds.file_meta = meta
+    ds.SOPClassUID, ds.SOPInstanceUID = meta.MediaStorageSOPClassUID, meta.MediaStorageSOPInstanceUID
+    ds.Modality, ds.PatientName = "US", PATIENT[0]
+    ds.Rows, ds.Columns, ds.SamplesPerPixel, ds.PhotometricInterpretation = rgb.shape[0], rgb.shape[1], 3, "RGB"
+    ds.PlanarConfiguration, ds.BitsAllocated, ds.BitsStored, ds.HighBit, ds.PixelRepresentation = 0, 8, 8, 7, 0
+    ds.PixelSpacing = [0.11, 0.12]
+    ds.PixelData = rgb.tobytes()
+    path = tmp_path / "still.dcm"
+    ds.save_as(str(path), enforce_file_format=True)
+    out = tmp_path / "out"
+    proc = _import(f"src={path}", "format=dicom", f"out={out}")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((out / "dataset.json").read_text())["pixel_spacing_mm"] == [0.11, 0.12]
+    got = cv2.imread(str(out / "images" / "still_f00000.png"), 0)
+    assert np.array_equal(got, cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
+    assert PATIENT[0] not in (out / "manifest.csv").read_text() + (out / "dataset.json").read_text()
