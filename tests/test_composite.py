@@ -275,3 +275,21 @@ def test_bad_background_settings_exit_2_naming_them(tmp_path, override, needle):
     lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
     assert len(lines) == 1 and needle in lines[0], proc.stderr
     assert not (out / "dataset.json").exists()
+
+
+def test_domain_pipeline_stays_finite_over_many_seeds():
+    """Every transform of augment=domain, many draws: no NaN reaches the network (SpeckleReduction
+    with sigma_color = 0 once did)."""
+    from omegaconf import OmegaConf
+
+    from advseg.data.augment import build_augmentation
+
+    spec = OmegaConf.to_container(OmegaConf.load(ROOT / "configs" / "augment" / "domain.yaml"))["transforms"]
+    aug = build_augmentation([{**t, "p": 1.0} if t["name"].startswith("usaugment.") else t for t in spec], seed=0)
+    rng = np.random.default_rng(0)
+    frames = [_speckle(rng, (64, 64)).astype(np.float32) / 255, np.zeros((64, 64), np.float32),
+              np.ones((64, 64), np.float32)]
+    for k in range(150):
+        aug.set_random_seed(k)
+        out = aug(image=frames[k % 3], mask=np.zeros((64, 64), np.uint8))["image"]
+        assert np.isfinite(out).all() and 0 <= out.min() and out.max() <= 1, k

@@ -133,7 +133,8 @@ def seeded_usaugment(cls: type) -> type:
 
     usaugment draws from the global ``random`` / ``np.random`` and reads a ``scan_mask`` target;
     the wrapper seeds both from the transform's own generator for the call (restoring them
-    after) and uses the whole frame as the scan region.
+    after), uses the whole frame as the scan region, and returns the input unchanged where the
+    transform's output is not finite.
     """
 
     class Seeded(cls):  # type: ignore[misc, valid-type]
@@ -148,7 +149,10 @@ def seeded_usaugment(cls: type) -> type:
             random.seed(seed)
             np.random.seed(seed)
             try:
-                return np.clip(super().apply(img.astype(np.float32), **params), 0, 1).astype(np.float32)
+                out = super().apply(img.astype(np.float32), **params)
+                # e.g. SpeckleReduction's bilateral filter with sigma_color = 0: keep the input frame.
+                out = out if np.isfinite(out).all() else img
+                return np.clip(out, 0, 1).astype(np.float32)
             finally:
                 random.setstate(py_state)
                 np.random.set_state(np_state)

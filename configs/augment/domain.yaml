@@ -13,5 +13,5 @@ transforms:
   - {name: usaugment.DepthAttenuation, attenuation_rate: [0.0, 2.0], max_attenuation: 0.0, p: 0.3}
   - {name: usaugment.GaussianShadow, strength: [0.25, 0.7], sigma_x: [0.01, 0.2], sigma_y: [0.01, 0.2], p: 0.3}
   - {name: usaugment.HazeArtifact, p: 0.2}
-  - {name: usaugment.SpeckleReduction, p: 0.2}
+  - {name: usaugment.SpeckleReduction, sigma_spatial: [0.1, 2.0], sigma_color: [0.05, 1.0], p: 0.2}  # sigma_color 0 gives NaN
   - {name: GaussNoise, std_range: [0.01, 0.05], p: 0.3}
