@@ -1,12 +1,12 @@
 # @package _global_
 # CPU-sized AdvSeg-Net: 128 x 128 frames, U-Net/resnet18, Dice + CL, then + Adv. Half the sweeps
 # are composites (simulated needles on real needle-free tissue from the vendored background
-# library), with domain randomisation (benchmarks/domain.md). Random VGG19 features (no weights
-# are downloaded; recorded in meta.json).
+# library) with the paper's augmentation: the best of the recipes in benchmarks/domain.md at this
+# budget (augment=domain underfits in 8 epochs). Random VGG19 features (no weights are
+# downloaded; recorded in meta.json).
 defaults:
   - override /generator: unet
   - override /loss: dice_cl_adv
-  - override /augment: domain
 
 run_name: quickstart
 data:
