@@ -28,6 +28,9 @@ class Prediction:
     crop: CropBox  # the part of the frame the network saw (the whole frame without crop=auto)
 
 
+EXPORT_SUFFIXES = (".json", ".onnx", ".xml", ".pt")
+
+
 def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     """IoU of two boolean masks (1.0 when both are empty)."""
     union = np.logical_or(a, b).sum()
@@ -118,9 +121,11 @@ class Segmenter:
     @classmethod
     def from_model(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
                    crop: str | None = None, threads: int | None = None) -> "Segmenter":
-        """A checkpoint (``.ckpt``) or an export: its ``model.json`` or the model file next to it."""
+        """A checkpoint (``.ckpt``) or an export: its folder, its ``model.json`` or the model file next to it."""
         path = Path(str(path))
-        if path.suffix == ".ckpt":
+        if path.is_dir() and (path / "model.json").is_file():
+            path = path / "model.json"
+        if path.suffix not in EXPORT_SUFFIXES:  # a checkpoint, or something the checkpoint loader names
             return cls.from_checkpoint(path, device, threshold, crop)
         sidecar = path if path.suffix == ".json" else path.parent / "model.json"
         if not sidecar.is_file():
