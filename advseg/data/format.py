@@ -74,6 +74,12 @@ def is_frame_file(p: Path) -> bool:
     return p.suffix.lower() in EXTENSIONS and p.is_file()
 
 
+def frame_folder(root: Path) -> tuple[Path, list[Path]]:
+    """The frames of a plain folder of frames: ``root/images/`` when it exists, else ``root/``; sorted."""
+    folder = root / IMAGE_DIR if (root / IMAGE_DIR).is_dir() else root
+    return folder, sorted(p for p in folder.iterdir() if is_frame_file(p))
+
+
 def list_stems(folder: Path) -> dict[str, Path]:
     """Map file stem -> path for the image files of a folder."""
     if not folder.is_dir():

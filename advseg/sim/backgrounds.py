@@ -15,11 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from ..data.crop import CROP_MODES, CropBox, find_imaging_region
-from ..data.format import DatasetError, is_colour, read_png
+from ..data.format import DatasetError, frame_folder, is_colour, read_png
 from .config import BackgroundConfig
 
 LIBRARY = Path(__file__).resolve().parents[1] / "assets" / "backgrounds"
-IMAGE_SUFFIXES = (".png",)
 SPLITS = ("train", "held_out", "all")
 
 
@@ -103,8 +102,7 @@ def _folder_files(root: Path) -> list[tuple[str, Path, Path | None]]:
     """Frames of a user folder: ``root/*.png`` or ``root/images/*.png`` (+ optional ``root/masks/``)."""
     if not root.is_dir():
         raise FileNotFoundError(f"sim.background.root={root}: no such folder")
-    folder = root / "images" if (root / "images").is_dir() else root
-    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+    _, files = frame_folder(root)
     masks = root / "masks"
     return [(root.name, p, masks / p.name if masks.is_dir() else None) for p in files]
 

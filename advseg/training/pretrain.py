@@ -23,7 +23,7 @@ from torch.utils.data import DataLoader, Dataset
 from ..config import ConfigError, check_number, check_size, to_dict
 from ..data.crop import CROP_MODES, find_imaging_region
 from ..data.datamodule import normalise
-from ..data.format import DatasetError, is_colour, is_frame_file, read_png
+from ..data.format import DatasetError, frame_folder, is_colour, read_png
 from ..data.letterbox import Letterbox
 from ..jsonio import write_json
 from ..models import build_generator
@@ -35,8 +35,7 @@ def unlabelled_frames(root: Path) -> list[Path]:
     """PNG frames of ``root/images/`` (a dataset folder) or ``root/`` itself; unreadable ones named."""
     if not root.is_dir():
         raise FileNotFoundError(f"data.root={root}: no such folder")
-    folder = root / "images" if (root / "images").is_dir() else root
-    files = sorted(p for p in folder.iterdir() if is_frame_file(p))
+    folder, files = frame_folder(root)
     if not files:
         raise DatasetError(folder, [f"{folder}: no PNG frames"], what="pretraining folder")
     problems = []
