@@ -37,9 +37,9 @@ def input_shape(pre: dict[str, Any]) -> tuple[int, int]:
 
 
 def _run_info(ckpt_path: Path) -> dict[str, Any]:
-    """Training pixel spacing and commit, from the run folder when it is there."""
+    """Training pixel spacing, data folder and commit, from the run folder when it is there."""
     run = ckpt_path.resolve().parent.parent
-    info: dict[str, Any] = {"pixel_spacing_mm": None, "commit": None}
+    info: dict[str, Any] = {"pixel_spacing_mm": None, "commit": None, "training_data_root": None}
     meta = run / "meta.json"
     if meta.is_file():
         m = json.loads(meta.read_text())
@@ -49,6 +49,7 @@ def _run_info(ckpt_path: Path) -> dict[str, Any]:
         from omegaconf import OmegaConf
 
         root = OmegaConf.load(cfg).get("data", {}).get("root")
+        info["training_data_root"] = str(Path(str(root)).resolve()) if root else None
         ds = Path(str(root)) / "dataset.json" if root else None
         if ds is not None and ds.is_file():
             info["pixel_spacing_mm"] = json.loads(ds.read_text()).get("pixel_spacing_mm")
@@ -112,7 +113,8 @@ def export_model(ckpt_path: str | Path, fmt: str, out: str | Path, fp16: bool = 
                 "multiple": int(pre.get("multiple", 32)), "normalisation": pre.get("normalisation", "minmax"),
                 "crop": pre.get("crop") or "none", "threshold": eager.threshold, "fp16": bool(fp16),
                 "generator": {k: v for k, v in hp["generator"].items() if k not in ("encoder_weights", "init")},
-                "source_checkpoint": str(ckpt_path), **_run_info(ckpt_path)}
+                "source_checkpoint": str(ckpt_path), "checkpoint_phase": ckpt.get("advseg_phase"),
+                "checkpoint_epoch": ckpt.get("epoch"), **_run_info(ckpt_path)}
         (out / SIDECAR).write_text(json.dumps(spec))
         exported = Segmenter.from_model(out / SIDECAR)
         diffs, ious = [], []

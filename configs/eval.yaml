@@ -12,8 +12,10 @@ model: null          # an export (scripts/export.py: EXPORT/model.json) instead 
 predictions_dir: null
 data:
   root: ???
-  split: all          # all | train | val | test (test/val need a splits file)
+  split: all          # all | train | val | test (test/val need a splits file); all on the model's own
+                      # training folder is refused unless allow_train_frames=true
   splits_file: null   # default: splits.json of the checkpoint's run folder
+allow_train_frames: false
 threshold: null       # null: the run's validation threshold
 device: cpu
 crop: null            # null: the run's data.crop; auto: segment only the imaging field of screen captures

@@ -1,4 +1,4 @@
-# python scripts/gradcam.py ckpts=[RUN1/checkpoints/phase1_supervised.ckpt,RUN2/checkpoints/best.ckpt] data.root=DIR
+# python scripts/gradcam.py ckpts=[RUN1/checkpoints/best_supervised.ckpt,RUN2/checkpoints/best.ckpt] data.root=DIR
 defaults:
   - _self_
   - paths: default

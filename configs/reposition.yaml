@@ -1,4 +1,4 @@
-# python scripts/reposition.py [ckpt_path=CKPT] [noise.tracking_mm=0.2] [grid.trials=5] ...
+# python scripts/reposition.py [ckpt_path=CKPT | model=EXPORT] [noise.tracking_mm=0.2] [grid.trials=5] ...
 defaults:
   - _self_
   - paths: default
@@ -11,6 +11,7 @@ defaults:
 task_name: reposition
 seed: 0
 ckpt_path: null       # segment the transverse frames with a model instead of ground-truth masks + noise
+model: null           # or an export (scripts/export.py: EXPORT/model.json)
 device: cpu
 grid:                 # the paper's Table II: 3 x 3 cells, 5 trials each
   theta_deg: [5, 10, 15]

@@ -23,6 +23,9 @@ ckpt_path: null     # resume a killed run from its checkpoints/last.ckpt
 init_ckpt: null     # weights from another run (e.g. phase 2 from a phase-1 checkpoint)
 monitor: val/iou
 monitor_mode: max
+checkpoint:
+  select: last_phase       # best.ckpt links to: last_phase (phase 2 if it has epochs) | supervised | adversarial | overall
+  best_weights_only: true  # best_<phase>.ckpt without optimizer state (last.ckpt keeps it, for resuming)
 
 phases:
   supervised_epochs: 40    # phase 1: generator on L_Seg

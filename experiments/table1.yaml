@@ -1,5 +1,6 @@
 # The paper's Table I: five U-Net loss rows, three architectures with Dice + CL, and AdvSeg-Net
-# with DeepLabV3+ and UNet++ generators; each at the paper's settings (experiment presets), 3 seeds.
+# with DeepLabV3+ and UNet++ generators, plus a lambda_Adv = 0 control of each; at the paper's
+# settings (experiment presets: ImageNet encoders, 512 x 512, 40 + 40 epochs), 3 seeds.
 # python scripts/ablate.py suite=table1   (meant for a GPU)
 name: table1
 seeds: [0, 1, 2]
@@ -20,3 +21,7 @@ runs:
   - {name: DeepLabV3+, experiment: deeplabv3plus_dice_cl}
   - {name: AdvSeg-Net(1), experiment: advsegnet1}
   - {name: AdvSeg-Net(2), experiment: advsegnet2}
+  # Controls: the same phase 2 (epochs, learning rates, discriminator updates) with lambda_Adv = 0,
+  # so that a difference to the AdvSeg rows is the adversarial term, not the extra epochs.
+  - {name: AdvSeg-Net(1) control, experiment: advsegnet1, overrides: [loss.terms.adversarial.weight=0]}
+  - {name: AdvSeg-Net(2) control, experiment: advsegnet2, overrides: [loss.terms.adversarial.weight=0]}

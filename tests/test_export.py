@@ -68,7 +68,7 @@ def test_corrupt_or_mismatched_export_is_refused(exports, tmp_path):
 def test_eval_and_export_cli_accept_exports(exports, sim_dataset, tmp_path):
     ckpt, paths = exports
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "eval.py"), f"model={paths['onnx']}",
-                           f"data.root={sim_dataset}", f"paths.output_dir={tmp_path / 'ev'}", "n_overlays=0"],
+                           f"data.root={sim_dataset}", f"paths.output_dir={tmp_path / 'ev'}", "n_overlays=0", "allow_train_frames=true"],
                           capture_output=True, text=True, env=ENV, check=False)
     assert proc.returncode == 0, proc.stderr
     assert json.loads((tmp_path / "ev" / "metrics.json").read_text())["n_frames"] > 0
@@ -79,3 +79,24 @@ def test_eval_and_export_cli_accept_exports(exports, sim_dataset, tmp_path):
                           check=False)
     assert proc.returncode == 2 and "already holds an export" in proc.stderr
     assert paths["onnx"].read_bytes() == before
+
+
+def test_reposition_runs_with_an_exported_model_as_with_its_checkpoint(exports, tmp_path):
+    """The robot loop takes model= (an export) wherever it takes ckpt_path=, with the same trial results."""
+    from conftest import compose_cfg
+
+    from advseg.cli.reposition import run_reposition
+
+    ckpt, paths = exports
+    common = ["grid.theta_deg=[10]", "grid.dp_mm=[3]", "grid.trials=1", "sensitivity.enabled=false",
+              "trial.image_size=[96,96]"]
+    a = run_reposition(compose_cfg("reposition", common + [f"ckpt_path={ckpt}", f"paths.output_dir={tmp_path / 'a'}"]))
+    b = run_reposition(compose_cfg("reposition", common + [f"model={paths['onnx']}", f"paths.output_dir={tmp_path / 'b'}"]))
+    assert a["n_trials"] == b["n_trials"] == 1
+    assert a["config"]["segmentation"] == str(ckpt) and b["config"]["segmentation"] == str(paths["onnx"])
+    rows_a = (tmp_path / "a" / "trials.csv").read_text().splitlines()
+    rows_b = (tmp_path / "b" / "trials.csv").read_text().splitlines()
+    assert rows_a == rows_b  # the same masks, so the same search, fit and repositioning
+    with pytest.raises(ValueError, match="not both"):
+        run_reposition(compose_cfg("reposition", common + [f"ckpt_path={ckpt}", f"model={paths['onnx']}",
+                                                         f"paths.output_dir={tmp_path / 'c'}"]))

@@ -267,12 +267,25 @@ def test_last_batch_of_one_is_dropped_in_training(sim_dataset):
     assert dm.train_dataloader().drop_last and len(dm.train_dataloader()) == 1
 
 
+def test_scoring_a_model_on_its_own_training_folder_is_refused(tiny_run, sim_dataset, tmp_path):
+    out = tmp_path / "ev"
+    best = tiny_run / "checkpoints" / "best.ckpt"
+    proc = run("eval", f"ckpt_path={best}", f"data.root={sim_dataset}", f"paths.output_dir={out}")
+    assert_one_line(proc, f"data.root={sim_dataset}", "data.split=all", "allow_train_frames=true")
+    assert not out.exists()  # nothing written
+    proc = run("eval", f"ckpt_path={best}", f"data.root={sim_dataset}", "data.split=val", f"paths.output_dir={out}",
+               "n_overlays=0")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    n_val = len(json.loads((tiny_run / "splits.json").read_text())["val"])
+    assert json.loads((out / "metrics.json").read_text())["n_frames"] == n_val
+
+
 def test_metrics_json_is_strict(tiny_run, sim_dataset, tmp_path):
     from advseg.evaluation import evaluate
 
     ev = tmp_path / "ev"
     evaluate(compose_cfg("eval", [f"ckpt_path={tiny_run / 'checkpoints' / 'best.ckpt'}", f"data.root={sim_dataset}",
-                                  f"paths.output_dir={ev}", "n_overlays=0"]))
+                                  f"paths.output_dir={ev}", "n_overlays=0", "allow_train_frames=true"]))
 
     def refuse(c):
         raise AssertionError(f"non-standard JSON constant {c}")

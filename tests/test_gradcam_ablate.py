@@ -1,6 +1,7 @@
 """Grad-CAM grids for UNet++ and DeepLabV3+, and an ablation suite end to end on tiny data."""
 
 import json
+from pathlib import Path
 
 import pytest
 import yaml
@@ -19,7 +20,7 @@ def two_runs(sim_dataset, tmp_path_factory):
         train(compose_cfg("train", tiny_train_overrides(run, sim_dataset) + ["debug=fast", f"generator={arch}",
                                                                              "generator.encoder=mobilenet_v2",
                                                                              "generator.decoder_channels=null"]))
-        out[arch] = run / "checkpoints" / "phase2_adversarial.ckpt"
+        out[arch] = run / "checkpoints" / "best_adversarial.ckpt"
     return out
 
 
@@ -46,24 +47,89 @@ def test_frames_without_prediction_are_reported(two_runs, sim_dataset, tmp_path)
     assert len(s["no_prediction"]) == 2 and s["per_checkpoint"][next(iter(s["per_checkpoint"]))]["n_frames_with_prediction"] == 0
 
 
-def test_ablation_suite_runs_skips_and_tabulates(sim_dataset, tmp_path):
+def test_ablation_suite_scores_phase_two_skips_by_run_key_and_reruns_a_changed_row(sim_dataset, tmp_path):
+    adv = ["generator.encoder=mobilenet_v2", "generator.decoder_channels=null"]
     suite = {
         "name": "tiny", "seeds": [0], "baseline": "U-Net Dice",
-        "test_data": {"root": str(sim_dataset)},
+        "test_data": {"root": str(sim_dataset), "allow_train_frames": True},
         "common": [o for o in tiny_train_overrides(tmp_path, sim_dataset) if not o.startswith(("paths.", "generator=", "loss="))]
-        + ["debug=fast", "data.image_size=[64,64]", "data.num_workers=0"],
-        "runs": [{"name": "U-Net Dice", "experiment": "unet_dice"},
-                 {"name": "AdvSeg tiny", "experiment": "advsegnet2",
-                  "overrides": ["generator.encoder=mobilenet_v2", "generator.decoder_channels=null"]}],
+        + ["debug=fast", "data.image_size=[64,64]", "data.num_workers=0", "generator.encoder_weights=null"],
+        "runs": [{"name": "U-Net Dice", "experiment": "unet_dice", "overrides": ["phases.adversarial_epochs=0"]},
+                 {"name": "AdvSeg tiny", "experiment": "advsegnet2", "overrides": adv},
+                 {"name": "AdvSeg tiny control", "experiment": "advsegnet2",
+                  "overrides": adv + ["loss.terms.adversarial.weight=0"]}],
     }
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(suite))
     over = [f"suite={path}", f"paths.output_dir={tmp_path / 'out'}"]
     r = ablate(compose_cfg("ablate", over), task_overrides=over)
-    assert len(r["done"]) == 2 and not r["skipped"]
+    assert len(r["done"]) == 3 and not r["skipped"]
     md = (tmp_path / "out" / "table.md").read_text()
-    assert "| U-Net Dice | 1 |" in md and "| AdvSeg tiny | 1 |" in md and "baseline" in md
+    assert "| U-Net Dice | 1 | supervised |" in md and "| AdvSeg tiny | 1 | adversarial |" in md
+    assert "| AdvSeg tiny control | 1 | adversarial |" in md and "baseline" in md
+    runs = tmp_path / "out" / "runs"
+    ev = json.loads((runs / "advseg_tiny_seed0" / "eval" / "metrics.json").read_text())
+    assert ev["source"]["checkpoint_phase"] == "adversarial"  # the AdvSeg row is scored on its phase-2 model
+    control = yaml.safe_load((runs / "advseg_tiny_control_seed0" / "config.yaml").read_text())
+    full = yaml.safe_load((runs / "advseg_tiny_seed0" / "config.yaml").read_text())
+    assert control["loss"]["terms"]["adversarial"]["weight"] == 0 and full["loss"]["terms"]["adversarial"]["weight"] == 0.1
+    assert control["phases"] == full["phases"] and control["optim"] == full["optim"]
     settings = json.loads((tmp_path / "out" / "settings.json").read_text())
-    assert settings["git_commit"] and settings["seeds"] == [0]
+    assert len(settings["commits"]) == 1 and settings["seeds"] == [0] and len(settings["run_keys"]) == 3
     again = ablate(compose_cfg("ablate", over), task_overrides=over)
-    assert not again["done"] and len(again["skipped"]) == 2  # finished runs are skipped
+    assert not again["done"] and len(again["skipped"]) == 3  # same config, same code: nothing reruns
+    # A changed config reruns that row alone; the old run is kept under stale/.
+    suite["runs"][1]["overrides"] = adv + ["optim.generator.lr=1e-3"]
+    path.write_text(yaml.safe_dump(suite))
+    changed = ablate(compose_cfg("ablate", over), task_overrides=over)
+    assert [Path(d).name for d in changed["done"]] == ["advseg_tiny_seed0"] and len(changed["skipped"]) == 2
+    stale = list((tmp_path / "out" / "stale").iterdir())
+    assert len(stale) == 1 and stale[0].name.startswith("advseg_tiny_seed0-") and (stale[0] / "eval" / "metrics.json").exists()
+    rerun = yaml.safe_load((runs / "advseg_tiny_seed0" / "config.yaml").read_text())
+    assert rerun["optim"]["generator"]["lr"] == 1e-3
+
+
+def test_table1_suites_have_a_control_for_every_adversarial_row():
+    from advseg.cli.ablate import load_suite
+
+    for name in ("table1", "table1_quick"):
+        suite = load_suite(name)
+        rows = {r["name"]: r for r in suite["runs"]}
+        adversarial = [r for r in suite["runs"] if r["experiment"].startswith("advsegnet")
+                       and "loss.terms.adversarial.weight=0" not in r.get("overrides", [])]
+        assert len(adversarial) == 2
+        for r in adversarial:
+            c = rows[f"{r['name']} control"]
+            assert c["experiment"] == r["experiment"]
+            assert c["overrides"] == r.get("overrides", []) + ["loss.terms.adversarial.weight=0"]
+
+
+def test_run_key_marks_a_changed_config_or_code_stale(tmp_path):
+    from advseg.training.runkey import (
+        EVALUATED,
+        MISSING,
+        RUNNING,
+        STALE,
+        TRAINED,
+        config_hash,
+        run_key,
+        run_state,
+        write_key,
+    )
+
+    cfg = compose_cfg("train", ["experiment=quickstart", f"paths.output_dir={tmp_path / 'a'}"])
+    moved = compose_cfg("train", ["experiment=quickstart", f"paths.output_dir={tmp_path / 'b'}", "ckpt_path=x.ckpt"])
+    assert config_hash(cfg) == config_hash(moved)  # where it is written and how it resumes do not change a run
+    assert config_hash(cfg) != config_hash(compose_cfg("train", ["experiment=quickstart", "seed=4"]))
+    run = tmp_path / "run"
+    key = run_key(cfg, code="abc")
+    assert run_state(run, key) == MISSING
+    write_key(run, key)
+    assert run_state(run, key) == RUNNING
+    (run / "metrics.json").write_text("{}")
+    assert run_state(run, key) == TRAINED
+    (run / "eval").mkdir()
+    (run / "eval" / "metrics.json").write_text("{}")
+    assert run_state(run, key) == EVALUATED
+    assert run_state(run, run_key(cfg, code="def")) == STALE  # new code
+    assert run_state(run, run_key(compose_cfg("train", ["experiment=quickstart", "seed=4"]), code="abc")) == STALE

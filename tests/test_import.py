@@ -326,7 +326,7 @@ def test_predict_reproduces_eval_per_frame(tmp_path, tiny_run, sim_dataset):
     ckpt = tiny_run / "checkpoints" / "last.ckpt"
     spacing = json.loads((sim_dataset / "dataset.json").read_text())["pixel_spacing_mm"]
     ev = tmp_path / "eval"
-    evaluate(compose_cfg("eval", [f"ckpt_path={ckpt}", f"data.root={sim_dataset}", f"paths.output_dir={ev}",
+    evaluate(compose_cfg("eval", [f"ckpt_path={ckpt}", f"data.root={sim_dataset}", f"paths.output_dir={ev}", "allow_train_frames=true",
                                   "n_overlays=0", "threshold=0.3"]))
     pr = tmp_path / "pred"
     summary = predict(compose_cfg("predict", [f"ckpt_path={ckpt}", f"src={sim_dataset / 'images'}", "format=folder",

@@ -1,8 +1,10 @@
 """Generators, discriminator and the loss zoo: shapes, hand-computed values and gradient flow."""
 
 import math
+from pathlib import Path
 
 import pytest
+import segmentation_models_pytorch.losses as smp_losses
 import torch
 
 from advseg.losses import (
@@ -102,7 +104,7 @@ def test_discriminator_flatten_head_is_sized_from_input():
     d = Discriminator(head="flatten", input_size=(64, 96))
     assert d.fc.in_features == 128 * 4 * 6
     assert d(torch.rand(2, 1, 64, 96)).shape == (2,)
-    with pytest.raises(ValueError, match="head=global"):
+    with pytest.raises(ValueError, match="head=patch or global"):
         d(torch.rand(2, 1, 64, 64))
 
 
@@ -116,8 +118,42 @@ def test_dice_matches_hand_computation():
     p = torch.zeros(1, 1, 4, 4)
     p[0, 0, 1, :2] = 1
     p[0, 0, 2, :2] = 1  # 4 pixels, 2 overlap
-    loss = SegmentationLoss({"dice": {"weight": 1.0}})(_saturated(p), y)[0]
+    loss = SegmentationLoss({"dice": {"weight": 1.0, "smooth": 0.0}})(_saturated(p), y)[0]
     assert float(loss) == pytest.approx(1 - 2 * 2 / (4 + 4), abs=1e-6)
+
+
+def test_dice_is_eq1_per_image_and_penalises_false_positives_on_needle_free_frames():
+    from advseg.losses.composite import DiceLoss
+
+    y = torch.zeros(2, 1, 6, 6)
+    y[0, 0, 2, :4] = 1                              # image 0: a 4-pixel needle
+    logits = torch.full((2, 1, 6, 6), -30.0)
+    logits[0, 0, 2, :4] = 0.0                       # p = 0.5 on the needle: |P.Y| = 2, |P| = 2, |Y| = 4
+    logits[1, 0, :3, :3] = 30.0                     # image 1: needle-free, 9 false-positive pixels
+    per = DiceLoss(reduction="none", smooth=0.0)(logits, y)
+    assert per.tolist() == pytest.approx([1 - 4 / 6, 1.0], abs=1e-6)
+    assert float(DiceLoss(reduction="mean", smooth=0.0)(logits, y)) == pytest.approx((1 / 3 + 1) / 2, abs=1e-6)
+    assert float(DiceLoss(reduction="sum", smooth=0.0)(logits, y)) == pytest.approx(1 / 3 + 1, abs=1e-6)
+    # Pooled over the batch (smp's way) the 9 false pixels only dilute one Dice: 1 - 4 / 15.
+    assert float(DiceLoss(reduction="batch", smooth=0.0)(logits, y)) == pytest.approx(1 - 4 / 15, abs=1e-6)
+    smp = smp_losses.DiceLoss(mode="binary", from_logits=True)
+    assert float(smp(logits, y)) == pytest.approx(1 - 4 / 15, abs=1e-5)
+    assert float(smp(logits[1:], y[1:])) == 0.0     # smp: a needle-free batch full of false positives scores 0
+    # With s = 1 the needle-free image scores |P| / (|P| + 1) = 0.9 and shrinks as the false positives do.
+    smooth = DiceLoss(reduction="none", smooth=1.0)
+    assert smooth(logits, y).tolist() == pytest.approx([1 - 5 / 7, 0.9], abs=1e-6)
+    fewer = logits.clone()
+    fewer[1, 0, :3, :3] = -30.0
+    fewer[1, 0, 0, 0] = 30.0
+    assert float(smooth(fewer, y)[1]) == pytest.approx(0.5, abs=1e-6)
+    grad_logits = logits.clone().requires_grad_(True)
+    smooth(grad_logits, y)[1].backward()
+    assert float(grad_logits.grad[1].abs().sum()) > 0  # the false positives get a gradient
+
+
+def test_dice_reduction_none_is_refused_for_training():
+    with pytest.raises(ValueError, match="reduction=none"):
+        SegmentationLoss({"dice": {"weight": 1.0, "reduction": "none"}})
 
 
 def test_bce_and_focal_match_hand_computation():
@@ -211,3 +247,77 @@ def test_loss_config_errors():
     with pytest.raises(ValueError, match=r"loss.terms.focal: bad parameters"):
         SegmentationLoss({"focal": {"weight": 1.0, "alfa": 0.5}})
     assert "contextual" not in SegmentationLoss({"dice": {"weight": 1}, "contextual": {"weight": 0}}).terms
+
+
+def test_imagenet_encoder_weights_load_from_the_local_cache_and_name_it_when_missing(tmp_path, monkeypatch):
+    """experiment=paper starts from ImageNet weights through smp's own loader; offline it names the folder."""
+    import json as _json
+
+    from huggingface_hub import constants
+    from safetensors.torch import save_file
+    from segmentation_models_pytorch.encoders import get_encoder
+
+    from advseg.models import build_generator
+    from advseg.models.generators import imagenet_source
+
+    monkeypatch.setattr(constants, "HF_HUB_CACHE", str(tmp_path / "hub"))
+    monkeypatch.setattr(constants, "HF_HUB_OFFLINE", True)
+    with pytest.raises(FileNotFoundError) as e:
+        build_generator(arch="unet", encoder="resnet18", encoder_weights="imagenet")
+    src = imagenet_source("resnet18")
+    assert src["folder"] in str(e.value) and "smp-hub/resnet18.imagenet" in str(e.value)
+    # Fill the cache as huggingface-cli would: the same weights must come back in the generator.
+    folder = Path(src["folder"])
+    folder.mkdir(parents=True)
+    torch.manual_seed(0)
+    reference = get_encoder("resnet18", in_channels=3, weights=None)
+    save_file({k: v.contiguous() for k, v in reference.state_dict().items()}, str(folder / "model.safetensors"))
+    (folder / "config.json").write_text(_json.dumps({"name": "resnet18"}))
+    g = build_generator(arch="unet", encoder="resnet18", encoder_weights="imagenet")
+    torch.testing.assert_close(g.encoder.layer4[1].conv2.weight, reference.layer4[1].conv2.weight)
+    # One input channel: smp sums the RGB filters of the first convolution.
+    torch.testing.assert_close(g.encoder.conv1.weight, reference.conv1.weight.sum(1, keepdim=True))
+
+
+def test_paper_preset_starts_from_imagenet():
+    from conftest import compose_cfg
+
+    cfg = compose_cfg("train", ["experiment=paper"])
+    assert cfg.generator.encoder_weights == "imagenet" and cfg.discriminator.head == "flatten"
+
+
+def test_discriminator_heads_and_their_receptive_fields():
+    flat = Discriminator(head="flatten", input_size=(64, 96))
+    patch = Discriminator(head="patch")
+    pooled = Discriminator(head="global")
+    assert flat.receptive_field == [64, 96]  # every logit sees the whole mask
+    assert patch.receptive_field == pooled.receptive_field == 31  # 1 + 2 (1 + 2 + 4 + 8)
+    assert patch(torch.rand(2, 1, 64, 96)).shape == (2, 4, 6)  # one logit per patch
+    assert patch.describe()["receptive_field_px"] == 31 and flat.describe()["head"] == "flatten"
+    # Patch logits go through the same Eq. (4): the loss is the mean over patches.
+    real, fake = torch.zeros(2, 4, 6), torch.zeros(2, 4, 6)
+    assert float(discriminator_loss(real, fake)) == pytest.approx(2 * math.log(2), rel=1e-6)
+
+
+def test_soft_mask_remedies_label_smoothing_blur_and_noise():
+    z = torch.full((4,), math.log(9.0))  # sigmoid = 0.9
+    entropy_09 = -(0.9 * math.log(0.9) + 0.1 * math.log(0.1))
+    very_fake = torch.full((4,), -30.0)
+    assert float(discriminator_loss(z, very_fake, real_label=0.9)) == pytest.approx(entropy_09, abs=1e-6)
+    assert float(discriminator_loss(z, very_fake, real_label=1.0)) == pytest.approx(-math.log(0.9), abs=1e-6)
+    from advseg.training.module import AdvSegModule
+
+    y = torch.zeros(1, 1, 32, 32)
+    y[0, 0, 15:18, 4:28] = 1
+    base = dict(generator={"arch": "unet", "encoder": "resnet18", "encoder_weights": None},
+                loss={"terms": {"dice": {"weight": 1.0}}}, phases={"supervised_epochs": 1, "adversarial_epochs": 1},
+                optim={})
+    m = AdvSegModule(discriminator={"head": "global", "real_blur_px": 1.0, "real_noise": 0.0, "real_label": 0.9}, **base)
+    soft = m.real_masks(y)
+    assert m.real_label == 0.9 and 0.5 < float(soft.max()) < 1.0
+    assert float(soft.sum()) == pytest.approx(float(y.sum()), rel=0.02)  # blur moves mass, keeps it
+    m = AdvSegModule(discriminator={"head": "global", "real_noise": 0.1}, **base)
+    torch.manual_seed(0)
+    noisy = m.real_masks(y)
+    assert 0.0 <= float(noisy.min()) and float(noisy.max()) <= 1.0 and 0.03 < float((noisy - y).abs().mean()) < 0.1
+    assert torch.equal(AdvSegModule(discriminator={"head": "global"}, **base).real_masks(y), y)

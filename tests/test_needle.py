@@ -123,6 +123,21 @@ def test_continuity_with_gaps_of_known_length():
     assert continuity(thick, gt) == pytest.approx(1.0, abs=0.01)
 
 
+@pytest.mark.parametrize("angle", [0, 10, 30, 45, 60, 80])
+@pytest.mark.parametrize("width_px", [1, 2, 3])
+def test_continuity_of_ground_truth_against_itself_is_one_at_any_angle(angle, width_px):
+    a = math.radians(angle)
+    centre, half = np.array([100.0, 100.0]), 70.0
+    d = np.array([-math.sin(a), math.cos(a)])  # (row, col) direction of the band
+    gt = band((200, 200), centre - half * d, centre + half * d, width_px / 2)
+    assert gt.sum() > 60
+    assert continuity(gt, gt) == pytest.approx(1.0, abs=0.01)
+    # A 20 % gap in the middle costs about 20 % of the lines, at every angle.
+    t = (np.mgrid[:200, :200][0] - centre[0]) * d[0] + (np.mgrid[:200, :200][1] - centre[1]) * d[1]
+    gap = gt & ~((t > -0.1 * 2 * half) & (t < 0.1 * 2 * half))
+    assert continuity(gap, gt) == pytest.approx(0.8, abs=0.03)
+
+
 def test_recall_and_precision_are_not_swapped():
     gt = np.zeros((50, 50), bool)
     gt[20:24, 5:45] = True  # 160 px
@@ -148,9 +163,8 @@ def test_ground_truth_as_prediction_is_perfect(sim_dataset):
     assert s["n_frames"] == 36 and s["n_frames_with_needle"] > 20
     assert s["iou"]["mean"] == 1.0 and s["recall"]["mean"] == 1.0 and s["precision"]["mean"] == 1.0
     assert s["tip_error_mm"]["mean"] == 0.0 and s["angle_error_deg"]["mean"] == 0.0
-    # Continuity as the paper defines it is below 1 even here: the lines across the ROI near the
-    # needle's rounded ends are less than 70 % filled.
-    assert s["center_error_mm"]["mean"] == 0.0 and s["continuity"]["mean"] > 0.9
+    # Each line is judged against the ground truth's own cross-section, so the rounded ends are full too.
+    assert s["center_error_mm"]["mean"] == 0.0 and s["continuity"]["mean"] == 1.0
     assert s["false_positive_frames"] == 0
 
 

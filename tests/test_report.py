@@ -4,25 +4,29 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
-from advseg.report.table import build_tables, load_rows, write_report
+from advseg.report.table import build_tables, compare, load_rows, write_report
 
 METRICS = ("recall", "precision", "iou", "continuity", "tip_error_mm", "angle_error_deg", "center_error_mm", "time_ms")
 
 
-def fake_run(root: Path, folder: str, name: str, seed: int, values: dict, per_image: list[float]):
+def fake_run(root: Path, folder: str, name: str, seed: int, values: dict, per_image: list[float], missed: int = 0,
+             phase: str = "supervised", commit: str = "abc123", frame_std: float = 0.0):
     run = root / folder
     (run / "eval").mkdir(parents=True)
     (run / "config.yaml").write_text(yaml.safe_dump({"run_name": name, "seed": seed}))
-    (run / "eval" / "metrics.json").write_text(json.dumps({k: {"mean": v, "std": 0, "median": v, "n": 4}
-                                                           for k, v in values.items()}))
+    (run / "meta.json").write_text(json.dumps({"git_commit": commit}))
+    metrics = {k: {"mean": v, "std": frame_std, "median": v, "n": 4} for k, v in values.items()}
+    metrics.update(missed_frames=missed, n_frames_with_needle=len(per_image), source={"checkpoint_phase": phase})
+    (run / "eval" / "metrics.json").write_text(json.dumps(metrics))
     with (run / "eval" / "per_image.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["id", "sweep", "frame", "iou"])
-        for i, v in enumerate(per_image):
-            w.writerow([f"s0_f{i}", "s0", i, v])
+        for i, v in enumerate(per_image):  # 8 sweeps of 2 frames
+            w.writerow([f"s{i // 2}_f{i % 2}", f"s{i // 2}", i % 2, v])
 
 
 def base_values(**kw):
@@ -32,49 +36,55 @@ def base_values(**kw):
     return v
 
 
+IOUS_A = [0.5, 0.6, 0.55, 0.65, 0.6, 0.58, 0.62, 0.57, 0.4, 0.7, 0.66, 0.52, 0.61, 0.59, 0.5, 0.64]
+
+
 @pytest.fixture
 def runs(tmp_path):
     # Folder names deliberately say nothing: rows come from each run's config.
-    ious_a = [0.5, 0.6, 0.55, 0.65, 0.6, 0.58, 0.62, 0.57]
-    fake_run(tmp_path, "r1", "A", 0, base_values(iou=0.6, tip_error_mm=0.4), ious_a)
-    fake_run(tmp_path, "r2", "A", 1, base_values(iou=0.7, tip_error_mm=0.6), ious_a)
-    fake_run(tmp_path, "r3", "B", 0, base_values(iou=0.8, recall=0.9, time_ms=7.0), [v + 0.2 for v in ious_a])
+    fake_run(tmp_path, "r1", "A", 0, base_values(iou=0.6, tip_error_mm=0.4), IOUS_A, missed=1, frame_std=0.10)
+    fake_run(tmp_path, "r2", "A", 1, base_values(iou=0.7, tip_error_mm=0.6), IOUS_A, missed=2, frame_std=0.20)
+    fake_run(tmp_path, "r3", "B", 0, base_values(iou=0.8, recall=0.9, time_ms=7.0), [v + 0.2 for v in IOUS_A],
+             phase="adversarial", commit="def456")
     return tmp_path
 
 
-def test_rows_from_configs_with_mean_and_std(runs):
+def test_rows_mean_with_frame_std_and_seed_std(runs):
     rows = load_rows(runs)
     assert sorted(rows) == ["A", "B"] and len(rows["A"].runs) == 2
-    assert rows["A"].stat("iou") == pytest.approx((0.65, 0.05, 2))
+    a = rows["A"]
+    assert a.mean("iou") == pytest.approx(0.65)
+    assert a.frame_std("iou") == pytest.approx(0.15)  # the frames' std, averaged over the two seeds
+    assert a.seed_std("iou") == pytest.approx(np.std([0.6, 0.7], ddof=1))
+    assert np.isnan(rows["B"].seed_std("iou"))  # one seed: no spread over seeds
 
 
-def test_markdown_and_latex_tables(runs):
+def test_comparison_is_over_sweeps_not_frames(runs):
+    rows = load_rows(runs)
+    c = compare(rows["B"], rows["A"])
+    assert c.n_sweeps == 8  # 16 frames in 8 sweeps: the unit of the test is the sweep
+    assert c.delta == pytest.approx(0.2) and c.low == pytest.approx(0.2) and c.high == pytest.approx(0.2)
+    assert c.p == pytest.approx(2 / 2 ** 8)  # exact two-sided Wilcoxon, 8 positive differences
+
+
+def test_markdown_latex_and_csv_tables(runs):
     t = build_tables(load_rows(runs), order=["B", "A"], baseline="A")
-    expected_md = (
-        "| Method | n | Recall | Precision | IoU | Continuity | Tip error (mm) | Angle error (deg) | Centre error (mm) | "
-        "Time (ms) | p (IoU vs A) |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|\n"
-        "| B | 1 | **0.90 +- 0.00** | **0.70 +- 0.00** | **0.80 +- 0.00** | **0.90 +- 0.00** | **0.50 +- 0.00** | "
-        "**2.00 +- 0.00** | **0.20 +- 0.00** | 7.0 +- 0.0 | 0.00781 |\n"
-        "| A | 2 | 0.80 +- 0.00 | **0.70 +- 0.00** | 0.65 +- 0.05 | **0.90 +- 0.00** | **0.50 +- 0.10** | "
-        "**2.00 +- 0.00** | **0.20 +- 0.00** | **5.0 +- 0.0** | baseline |\n"
-    )
-    assert t["md"] == expected_md
-    expected_tex = (
-        "\\begin{tabular}{lcccccccccc}\n\\toprule\n"
-        "Method & $n$ & Recall & Precision & IoU & Continuity & Tip error (mm) & Angle error ($^\\circ$) & "
-        "Centre error (mm) & Time (ms) & $p$ (IoU vs A) \\\\\n\\midrule\n"
-        "B & 1 & \\textbf{0.90 $\\pm$ 0.00} & \\textbf{0.70 $\\pm$ 0.00} & \\textbf{0.80 $\\pm$ 0.00} & "
-        "\\textbf{0.90 $\\pm$ 0.00} & \\textbf{0.50 $\\pm$ 0.00} & \\textbf{2.00 $\\pm$ 0.00} & "
-        "\\textbf{0.20 $\\pm$ 0.00} & 7.0 $\\pm$ 0.0 & 0.00781 \\\\\n"
-        "A & 2 & 0.80 $\\pm$ 0.00 & \\textbf{0.70 $\\pm$ 0.00} & 0.65 $\\pm$ 0.05 & \\textbf{0.90 $\\pm$ 0.00} & "
-        "\\textbf{0.50 $\\pm$ 0.10} & \\textbf{2.00 $\\pm$ 0.00} & \\textbf{0.20 $\\pm$ 0.00} & "
-        "\\textbf{5.0 $\\pm$ 0.0} & baseline \\\\\n"
-        "\\bottomrule\n\\end{tabular}\n"
-    )
-    assert t["tex"] == expected_tex
-    lines = t["csv"].splitlines()
-    assert lines[0].startswith("method,n,recall_mean,recall_std") and lines[1].startswith("B,1,0.9,0,")
+    lines = t["md"].splitlines()
+    assert lines[0] == ("| Method | Runs | Phase | Recall | Precision | IoU | Continuity | Tip error (mm) | "
+                        "Angle error (deg) | Centre error (mm) | Time (ms) | Missed | IoU (seeds) | "
+                        "dIoU vs A [95% CI, 8 sweeps] | p (Wilcoxon, 8 sweeps) |")
+    assert lines[2] == ("| B | 1 | adversarial | **0.90 +- 0.00** | **0.70 +- 0.00** | **0.80 +- 0.00** | "
+                        "**0.90 +- 0.00** | **0.50 +- 0.00** | **2.00 +- 0.00** | **0.20 +- 0.00** | 7.0 +- 0.0 | "
+                        "0/16 | 0.800 +- - | +0.200 [+0.200, +0.200] | 0.00781 |")
+    assert lines[3] == ("| A | 2 | supervised | 0.80 +- 0.15 | **0.70 +- 0.15** | 0.65 +- 0.15 | **0.90 +- 0.15** | "
+                        "**0.50 +- 0.15** | **2.00 +- 0.15** | **0.20 +- 0.15** | **5.0 +- 0.2** | 3/32 | "
+                        "0.650 +- 0.071 | baseline | baseline |")
+    assert t["tex"].startswith("\\begin{tabular}{l" + "c" * 14 + "}")
+    assert "B & 1 & adversarial & \\textbf{0.90 $\\pm$ 0.00}" in t["tex"]
+    rows = list(csv.DictReader(t["csv"].splitlines()))
+    assert rows[0]["method"] == "B" and rows[0]["commit"] == "def456" and rows[0]["phase"] == "adversarial"
+    assert float(rows[1]["iou_std_seeds"]) == pytest.approx(np.std([0.6, 0.7], ddof=1), rel=1e-5)
+    assert rows[1]["missed_frames"] == "3" and rows[0]["p_iou_sweeps"] == "0.0078125"
 
 
 def test_write_report_files_and_errors(runs, tmp_path):

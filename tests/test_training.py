@@ -29,13 +29,28 @@ def test_both_phases_run_and_write_a_complete_run_folder(sim_dataset, tmp_path):
     assert m["best"]["value"] == pytest.approx(best)
     # Phase 1: one optimizer step per batch; phase 2: one G and one D step per batch.
     assert m["epochs_run"] == 2 and m["global_step"] == 1 + 2
-    for name in ("last", "best", "phase1_supervised", "phase2_adversarial"):
-        assert (out / "checkpoints" / f"{name}.ckpt").exists()
+    names = sorted(p.name for p in (out / "checkpoints").iterdir())
+    assert names == ["best.ckpt", "best_adversarial.ckpt", "best_supervised.ckpt", "last.ckpt"]
+    # best.ckpt is the phase-2 model (select=last_phase), a link, not a third copy.
+    best_link = out / "checkpoints" / "best.ckpt"
+    assert best_link.is_symlink() and best_link.resolve().name == "best_adversarial.ckpt"
+    assert m["best"]["phase"] == "adversarial" and m["best"]["epoch"] == 1 and m["best"]["select"] == "last_phase"
+    assert m["best_per_phase"]["supervised"]["epoch"] == 0
+    assert best == pytest.approx(m["best_per_phase"]["adversarial"]["value"])  # train() returns the last phase's
+    ck = {n: torch.load(out / "checkpoints" / n, map_location="cpu", weights_only=True) for n in names}
+    assert ck["best.ckpt"]["advseg_phase"] == "adversarial" and ck["best_supervised.ckpt"]["advseg_phase"] == "supervised"
+    for n in ("best_adversarial.ckpt", "best_supervised.ckpt"):  # weights only: no optimizer state
+        assert "optimizer_states" not in ck[n] and "state_dict" in ck[n]
+    assert "optimizer_states" in ck["last.ckpt"]
+    sizes = m["checkpoint_bytes"]
+    assert set(sizes) == {"best_adversarial.ckpt", "best_supervised.ckpt", "last.ckpt"}
+    assert sizes["best_adversarial.ckpt"] < 0.6 * sizes["last.ckpt"]
     for name in ("config.yaml", "overrides.yaml", "splits.json", "meta.json"):
         assert (out / name).exists()
     meta = json.loads((out / "meta.json").read_text())
     assert meta["seed"] == 3 and meta["git_commit"] and "torch" in meta["packages"]
     assert meta["loss"]["contextual_vgg_weights"] == "random" and meta["loss"]["adversarial_weight"] == 0.1
+    assert meta["discriminator"]["head"] == "flatten" and meta["discriminator"]["receptive_field_px"] == [64, 64]
     assert set(m["final"]) >= {"iou", "dice", "recall", "precision", "fp_frames"}
     assert any((out / "tensorboard").iterdir())
     ckpt = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
@@ -65,11 +80,12 @@ def test_resume_mid_phase_two_matches_uninterrupted_run(sim_dataset, tmp_path):
 def test_phase_two_from_a_phase_one_checkpoint(sim_dataset, tmp_path):
     p1 = tmp_path / "p1"
     train(make_cfg(p1, sim_dataset, "debug=fast", "phases.adversarial_epochs=0"))
-    assert (p1 / "checkpoints" / "phase1_supervised.ckpt").exists()
-    assert not (p1 / "checkpoints" / "phase2_adversarial.ckpt").exists()
+    assert (p1 / "checkpoints" / "best_supervised.ckpt").exists()
+    assert not (p1 / "checkpoints" / "best_adversarial.ckpt").exists()
+    assert (p1 / "checkpoints" / "best.ckpt").resolve().name == "best_supervised.ckpt"  # a baseline's last phase
     p2 = tmp_path / "p2"
     cfg = make_cfg(p2, sim_dataset, "debug=fast", "phases.supervised_epochs=0",
-                   f"init_ckpt={p1 / 'checkpoints' / 'phase1_supervised.ckpt'}")
+                   f"init_ckpt={p1 / 'checkpoints' / 'best_supervised.ckpt'}")
     train(cfg)
     m = _metrics(p2)
     assert m["global_step"] == 2  # one adversarial batch: a G and a D step
@@ -125,4 +141,4 @@ def test_ddp_code_path_with_two_cpu_processes(sim_dataset, tmp_path):
     train(make_cfg(out, sim_dataset, "debug=fast", "trainer=ddp_cpu", "trainer.enable_progress_bar=false"))
     m = _metrics(out)
     assert m["epochs_run"] == 2 and m["global_step"] == 3
-    assert (out / "checkpoints" / "phase2_adversarial.ckpt").exists()
+    assert (out / "checkpoints" / "best_adversarial.ckpt").exists()

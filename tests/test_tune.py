@@ -161,3 +161,35 @@ def test_two_workers_share_a_postgresql_study(sim_dataset, tmp_path, postgres):
     out.mkdir()
     study = _workers(out, sim_dataset, postgres, budget=4)
     _check_budget(study, 4)
+
+
+def test_pruning_reports_only_the_judged_phase():
+    from types import SimpleNamespace
+
+    import optuna
+
+    from advseg.tune.pruning import PhasePruning, judged_phase
+
+    assert judged_phase(0) == "supervised" and judged_phase(3) == "adversarial"
+    study = optuna.create_study(direction="maximize", pruner=optuna.pruners.NopPruner())
+    trial = study.ask()
+    cb = PhasePruning(trial, "val/iou")
+    module = SimpleNamespace(supervised_epochs=2, adversarial_epochs=2, phase="supervised")
+    for epoch, phase, iou in ((0, "supervised", 0.1), (1, "supervised", 0.2), (2, "adversarial", 0.3),
+                              (3, "adversarial", 0.4)):
+        module.phase = phase
+        cb.on_validation_end(SimpleNamespace(sanity_checking=False, current_epoch=epoch,
+                                             callback_metrics={"val/iou": iou}), module)
+    frozen = study.trials[0]
+    assert frozen.intermediate_values == {0: 0.3, 1: 0.4}  # phase-2 epochs only, counted from its start
+    # A pruner that prunes everything stops the trial in phase 2, never in phase 1.
+    always = optuna.create_study(pruner=optuna.pruners.ThresholdPruner(lower=1.0))
+    t = always.ask()
+    cb = PhasePruning(t, "val/iou")
+    module.phase = "supervised"
+    cb.on_validation_end(SimpleNamespace(sanity_checking=False, current_epoch=0, callback_metrics={"val/iou": 0.1}),
+                         module)
+    module.phase = "adversarial"
+    with pytest.raises(optuna.TrialPruned, match="epoch 0 of the adversarial phase"):
+        cb.on_validation_end(SimpleNamespace(sanity_checking=False, current_epoch=2,
+                                             callback_metrics={"val/iou": 0.1}), module)

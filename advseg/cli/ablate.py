@@ -1,9 +1,16 @@
-"""``scripts/ablate.py`` and ``scripts/report.py``: run a suite of training runs and tabulate them."""
+"""``scripts/ablate.py`` and ``scripts/report.py``: run a suite of training runs and tabulate them.
+
+Every (row, seed) is one job: train (or resume) into ``runs/<row>_seed<k>``, then evaluate its
+``best.ckpt`` (the rule ``checkpoint.select``: phase 2 for AdvSeg rows) on the suite's test data.
+A run folder is recognised as done by ``run_key.json``: the hash of the run's resolved config and
+the code version. A changed config or code moves the old folder to ``stale/`` and reruns.
+"""
 
 from __future__ import annotations
 
 import json
 import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
@@ -14,7 +21,7 @@ from ..jsonio import write_json
 from ..report.table import write_report
 
 ROOT = Path(__file__).resolve().parents[2]
-ABLATE_KEYS = ("suite", "report_dir", "task_name", "paths.output_dir", "only")
+ABLATE_KEYS = ("suite", "report_dir", "task_name", "paths.output_dir", "only", "launcher", "report_only")
 
 
 def load_suite(name: str) -> dict:
@@ -46,9 +53,95 @@ def _ensure_test_data(suite: dict, data_dir: Path, sim_cfg: dict) -> Path:
     return root
 
 
-def ablate(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
+@dataclass
+class Job:
+    """One (row, seed) of a suite: what to train, where, and how to score it."""
+
+    row: str
+    seed: int
+    run: Path
+    train_overrides: list[str]
+    eval_overrides: list[str] = field(default_factory=list)
+    key: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.run.name
+
+
+def plan_jobs(cfg: DictConfig, suite: dict, user: list[str], test_root: Path) -> list[Job]:
+    """The suite's jobs in table order, each with its run key (config hash + code version)."""
+    from ..training.runkey import code_version, run_key
+
+    out, only, code = Path(cfg.paths.output_dir), set(cfg.get("only") or []), code_version()
+    jobs = []
+    for row in suite["runs"]:
+        if only and row["name"] not in only and slug(row["name"]) not in only:
+            continue
+        for seed in suite["seeds"]:
+            run = out / "runs" / f"{slug(row['name'])}_seed{seed}"
+            over = [f"experiment={row['experiment']}", *suite.get("common", []), *row.get("overrides", []), *user,
+                    f"seed={seed}", f"run_name='{row['name']}'", f"paths.output_dir={run}"]
+            ev = [f"ckpt_path={run / 'checkpoints' / 'best.ckpt'}", f"data.root={test_root}",
+                  f"paths.output_dir={run / 'eval'}", "n_overlays=0"]
+            if suite["test_data"].get("allow_train_frames"):
+                ev.append("allow_train_frames=true")
+            jobs.append(Job(row["name"], int(seed), run, over, ev, run_key(compose_config("train", over), code)))
+    return jobs
+
+
+def run_job(job: Job) -> str:
+    """Train (resuming a killed run of the same key) and evaluate one job; returns its run folder."""
     from ..evaluation import evaluate
     from ..training.run import train
+    from ..training.runkey import (
+        EVALUATED,
+        MISSING,
+        STALE,
+        TRAINED,
+        retire,
+        run_state,
+        write_key,
+    )
+
+    state = run_state(job.run, job.key)
+    if state == STALE:
+        retire(job.run, job.run.parent.parent / "stale")
+        state = MISSING
+    if state == EVALUATED:
+        return str(job.run)
+    if state != TRAINED:
+        over = list(job.train_overrides)
+        last = job.run / "checkpoints" / "last.ckpt"
+        if last.exists():
+            over.append(f"ckpt_path={last}")
+        write_key(job.run, job.key)
+        train(compose_config("train", over), overrides=over)
+    evaluate(compose_config("eval", job.eval_overrides))
+    return str(job.run)
+
+
+def write_suite_report(cfg: DictConfig, suite: dict, user: list[str], test_root: Path, counts: dict) -> dict:
+    from ..training.meta import git_commit
+
+    out = Path(cfg.paths.output_dir)
+    report_dir = Path(cfg.get("report_dir") or out)
+    tables = write_report(out / "runs", report_dir, order=[r["name"] for r in suite["runs"]],
+                          baseline=suite.get("baseline"), plot_rows=suite.get("plot_rows"))
+    runs = sorted(p for p in (out / "runs").glob("*") if (p / "meta.json").exists())
+    commits = {p.name: json.loads((p / "meta.json").read_text()).get("git_commit") for p in runs}
+    settings = {"suite": suite["path"], "git_commit": git_commit(), "seeds": suite["seeds"],
+                "common": suite.get("common", []), "user_overrides": user, "test_data": str(test_root),
+                **counts, "run_commits": commits, "commits": sorted(set(commits.values()) - {None}),
+                "run_keys": {p.name: json.loads((p / "run_key.json").read_text())
+                             for p in runs if (p / "run_key.json").exists()}}
+    write_json(report_dir / "settings.json", settings)
+    print(tables["md"])
+    return tables
+
+
+def ablate(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
+    from ..training.runkey import EVALUATED, run_state
 
     if task_overrides is None:
         from hydra.core.hydra_config import HydraConfig
@@ -56,43 +149,18 @@ def ablate(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
         task_overrides = list(HydraConfig.get().overrides.task)
     user = strip_overrides(task_overrides, ABLATE_KEYS)
     suite = load_suite(str(cfg.suite))
-    out = Path(cfg.paths.output_dir)
     test_root = _ensure_test_data(suite, Path(cfg.paths.data_dir), to_dict(cfg.get("sim")))
-    only = set(cfg.get("only") or [])
+    jobs = plan_jobs(cfg, suite, user, test_root)
     done, skipped = [], []
-    for row in suite["runs"]:
-        if only and row["name"] not in only and slug(row["name"]) not in only:
-            continue
-        for seed in suite["seeds"]:
-            run = out / "runs" / f"{slug(row['name'])}_seed{seed}"
-            if (run / "eval" / "metrics.json").exists():
-                skipped.append(str(run))
+    if not cfg.get("report_only"):
+        for job in jobs:
+            if run_state(job.run, job.key) == EVALUATED:
+                skipped.append(str(job.run))
                 continue
-            over = [f"experiment={row['experiment']}", *suite.get("common", []), *row.get("overrides", []), *user,
-                    f"seed={seed}", f"run_name='{row['name']}'", f"paths.output_dir={run}"]
-            last = run / "checkpoints" / "last.ckpt"
-            if not (run / "metrics.json").exists():  # not trained, or killed: train or resume
-                if last.exists():
-                    over.append(f"ckpt_path={last}")
-                train(compose_config("train", over), overrides=over)
-            ev = [f"ckpt_path={run / 'checkpoints' / 'best.ckpt'}", f"data.root={test_root}",
-                  f"paths.output_dir={run / 'eval'}", "n_overlays=0"]
-            evaluate(compose_config("eval", ev))
-            done.append(str(run))
-    report_dir = Path(cfg.get("report_dir") or out)
-    names = [r["name"] for r in suite["runs"]]
-    tables = write_report(out / "runs", report_dir, order=names, baseline=suite.get("baseline"),
-                          plot_rows=suite.get("plot_rows"))
-    from ..training.meta import git_commit
-
-    settings = {"suite": suite["path"], "git_commit": git_commit(), "seeds": suite["seeds"],
-                "common": suite.get("common", []), "user_overrides": user, "test_data": str(test_root),
-                "runs_trained_or_evaluated": len(done), "runs_skipped": len(skipped),
-                "run_commits": {p.name: json.loads((p / "meta.json").read_text()).get("git_commit")
-                                for p in sorted((out / "runs").glob("*")) if (p / "meta.json").exists()}}
-    write_json(report_dir / "settings.json", settings)
-    print(tables["md"])
-    return {"done": done, "skipped": skipped, "tables": tables}
+            done.append(run_job(job))
+    tables = write_suite_report(cfg, suite, user, test_root,
+                                {"runs_trained_or_evaluated": len(done), "runs_skipped": len(skipped)})
+    return {"done": done, "skipped": skipped, "tables": tables, "jobs": jobs}
 
 
 def report(cfg: DictConfig) -> dict:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 import logging
 import sys
+from pathlib import Path
 from typing import Any
 
 from ..config import CONFIG_DIR
@@ -43,24 +44,38 @@ def one_line(e: BaseException) -> str:
     return " ".join(text.split())
 
 
-def precheck(config_name: str, overrides: list[str]) -> None:
-    """Compose once with the compose API so that a bad override is one line and exit 2, not Hydra's page."""
+def precheck(config_name: str, overrides: list[str]) -> Path | None:
+    """Compose once with the compose API so that a bad override is one line and exit 2, not Hydra's page.
+
+    Returns the output folder when it does not exist yet (Hydra creates it before the verb runs).
+    """
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
     try:
         with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-            compose(config_name, overrides=overrides)
+            cfg = compose(config_name, overrides=overrides)
     except (HydraException, OmegaConfBaseException, ValueError) as e:
         cause = e.__cause__ or e.__context__
         detail = f": {one_line(cause).split(' full_key:')[0]}" if cause is not None and str(cause) not in str(e) else ""
         msg = (one_line(e) + detail).replace(" Set the environment variable HYDRA_FULL_ERROR=1 for a complete stack trace.", "")
         print(f"error: {msg}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
+    try:
+        out = Path(str(cfg.paths.output_dir))
+    except Exception:  # no paths node, or an unresolvable one: nothing to tidy
+        return None
+    return None if out.exists() else out
 
 
-def run_verb(target: str, cfg: Any) -> Any:
+def _remove_if_empty(folder: Path | None) -> None:
+    """Bad input writes nothing: drop the (empty) output folder Hydra made for this command."""
+    if folder is not None and folder.is_dir() and not any(folder.iterdir()):
+        folder.rmdir()
+
+
+def run_verb(target: str, cfg: Any, created: Path | None = None) -> Any:
     """Run ``module:function`` on the config; bad input exits 2 with one line; Ctrl-C exits 130."""
     logging.getLogger("lightning.pytorch").propagate = False  # Lightning prints its own lines
     module, _, name = target.partition(":")
@@ -73,6 +88,7 @@ def run_verb(target: str, cfg: Any) -> Any:
         print(interrupted_message(cfg), file=sys.stderr)
         sys.exit(EXIT_INTERRUPTED)
     except bad_input_types() as e:
+        _remove_if_empty(created)
         print(f"error: {one_line(e)}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
 
@@ -83,11 +99,12 @@ def main(config_name: str, target: str) -> None:
 
     register_schemas()
     args = sys.argv[1:]
+    created = None
     if not any(a.startswith("-") for a in args):  # --cfg, --multirun, ...: Hydra's own handling
-        precheck(config_name, args)
+        created = precheck(config_name, args)
 
     @hydra.main(config_path=str(CONFIG_DIR), config_name=config_name, version_base="1.3")
     def _main(cfg):
-        return run_verb(target, cfg)
+        return run_verb(target, cfg, created)
 
     _main()

@@ -81,10 +81,12 @@ def run_reposition(cfg: DictConfig) -> dict:
     noise = NoiseConfig(**to_dict(cfg.noise))
     renderer = Renderer(sim, *trial.image_size)
     segment = None
-    if cfg.get("ckpt_path"):
+    if cfg.get("ckpt_path") and cfg.get("model"):
+        raise ValueError("give one of ckpt_path=RUN/checkpoints/best.ckpt or model=EXPORT/model.json, not both")
+    if cfg.get("ckpt_path") or cfg.get("model"):
         from ..inference import Segmenter
 
-        seg = Segmenter.from_checkpoint(cfg.ckpt_path, device=str(cfg.get("device", "cpu")))
+        seg = Segmenter.from_model(cfg.get("model") or cfg.ckpt_path, device=str(cfg.get("device", "cpu")))
         segment = lambda image: seg.predict(image).mask  # noqa: E731
     thetas, dps = list(cfg.grid.theta_deg), list(cfg.grid.dp_mm)
     seed = int(cfg.seed)
@@ -97,7 +99,8 @@ def run_reposition(cfg: DictConfig) -> dict:
     rows = [evaluate_trial(d, noise, search, trial, renderer, noise_seed=d.seed + 1) for d in prepared]
     summary = summarise_trials(rows)
     summary["config"] = {"noise": asdict(noise), "search": asdict(search), "trial": asdict(trial), "seed": seed,
-                         "segmentation": "checkpoint" if segment else "ground-truth masks + noise"}
+                         "segmentation": str(cfg.get("model") or cfg.get("ckpt_path")) if segment
+                         else "ground-truth masks + noise"}
     keys = list(dict.fromkeys(k for r in rows for k in r))
     with (out / "trials.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys, restval="")

@@ -53,15 +53,14 @@ def tune(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
     monitor = hs.get("monitor", "val/iou")
 
     def objective(trial: optuna.Trial, sampled: list[str]) -> float:
-        from optuna_integration import PyTorchLightningPruningCallback
-
         from ..training.run import train
+        from ..tune.pruning import PhasePruning
 
         run_dir = out / "trials" / f"trial_{trial.number:04d}"
         trial.set_user_attr("run_dir", str(run_dir))
         overrides = base + sampled + [f"paths.output_dir={run_dir}", f"monitor={monitor}"]
         tcfg = compose_config("train", overrides)
-        callbacks = [] if cfg.pruner.name in ("none", None) else [PyTorchLightningPruningCallback(trial, monitor)]
+        callbacks = [] if cfg.pruner.name in ("none", None) else [PhasePruning(trial, monitor)]
         return train(tcfg, overrides=overrides, extra_callbacks=callbacks)
 
     ran = run_worker(study, space, int(cfg.n_trials), objective, cfg.get("timeout_s"))

@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
+import yaml
 from omegaconf import DictConfig
 
+from ..checkpoint import load_checkpoint
 from ..config import to_dict
 from ..data.check import check_dataset
 from ..data.format import (
@@ -34,6 +37,43 @@ def frame_spacing(record: dict, default: tuple[float, float]) -> tuple[float, fl
     except (KeyError, TypeError, ValueError):
         return default
     return sp if all(math.isfinite(v) and v > 0 for v in sp) else default
+
+
+def training_root(model: str | Path) -> Path | None:
+    """The data folder the model was trained on: its run's ``config.yaml`` (checkpoint) or ``model.json`` (export)."""
+    path = Path(str(model))
+    sidecar = path / "model.json" if path.is_dir() else (path if path.suffix == ".json" else path.parent / "model.json")
+    if path.suffix != ".ckpt" and sidecar.is_file():
+        try:
+            root = json.loads(sidecar.read_text()).get("training_data_root")
+        except (json.JSONDecodeError, AttributeError):
+            return None
+        return Path(root).resolve() if root else None
+    cfg = path.resolve().parent.parent / "config.yaml"
+    if not cfg.is_file():
+        return None
+    root = (yaml.safe_load(cfg.read_text()) or {}).get("data", {}).get("root")
+    return Path(str(root)).resolve() if root else None
+
+
+def checkpoint_phase(model: str | Path) -> str | None:
+    """The training phase that wrote the scored model (``supervised`` or ``adversarial``)."""
+    path = Path(str(model))
+    sidecar = path / "model.json" if path.is_dir() else (path if path.suffix == ".json" else path.parent / "model.json")
+    if path.suffix != ".ckpt" and sidecar.is_file():
+        return json.loads(sidecar.read_text()).get("checkpoint_phase")
+    return load_checkpoint(path).get("advseg_phase")
+
+
+def refuse_training_frames(model: str | Path, root: Path, split: str, allowed: bool) -> None:
+    """``split=all`` on the folder a model trained on would score its training frames: refused unless allowed."""
+    if split != "all" or allowed:
+        return
+    trained_on = training_root(model)
+    if trained_on is not None and trained_on == Path(root).resolve():
+        raise ValueError(f"data.root={root}: {model} was trained on this folder, so data.split=all would score its "
+                         f"training frames; use data.split=test or val (the run's splits.json), a held-out folder, "
+                         f"or allow_train_frames=true")
 
 
 def select_ids(root: Path, split: str, splits_file: Path | None) -> list[str]:
@@ -70,13 +110,14 @@ def evaluate(cfg: DictConfig) -> dict:
     rep.raise_if_failed()
     needle_cfg = DetectionConfig(**to_dict(cfg.needle))
     out = Path(cfg.paths.output_dir)
-    out.mkdir(parents=True, exist_ok=True)
 
     ckpt = cfg.get("model") or cfg.get("ckpt_path")
     pred_dir = cfg.get("predictions_dir")
     if sum(bool(v) for v in (cfg.get("model"), cfg.get("ckpt_path"), pred_dir)) != 1:
         raise ValueError("give exactly one of ckpt_path=RUN/checkpoints/best.ckpt, model=EXPORT/model.json or "
                          "predictions_dir=DIR")
+    if ckpt:
+        refuse_training_frames(ckpt, root, data.get("split", "all"), bool(cfg.get("allow_train_frames", False)))
     splits_file = data.get("splits_file")
     if splits_file is None and ckpt and str(ckpt).endswith(".ckpt"):
         candidate = Path(ckpt).resolve().parent.parent / "splits.json"
@@ -96,6 +137,7 @@ def evaluate(cfg: DictConfig) -> dict:
         if missing:
             raise FileNotFoundError(f"predictions_dir={pred_dir}: no prediction for {len(missing)} frame(s), "
                                     f"e.g. {missing[:3]}")
+    out.mkdir(parents=True, exist_ok=True)
     manifest = {r["id"]: r for r in (read_manifest(root) or [])}
     n_overlays = int(cfg.get("n_overlays", 0) or 0)
     if n_overlays:
@@ -139,6 +181,7 @@ def evaluate(cfg: DictConfig) -> dict:
         w.writerows(rows)
     summary = summarise(rows)
     summary["source"] = {"ckpt_path": str(ckpt) if ckpt else None, "predictions_dir": str(pred_dir) if pred_dir else None,
+                         "checkpoint_phase": checkpoint_phase(ckpt) if ckpt else None,
                          "data_root": str(root), "split": data.get("split", "all"),
                          "pixel_spacing_mm": list(rep.info.pixel_spacing_mm),
                          "needle": to_dict(cfg.needle), "continuity_threshold": t_con}

@@ -10,9 +10,13 @@ import torch
 import torch.nn.functional as F
 
 
-def discriminator_loss(real_logits: torch.Tensor, fake_logits: torch.Tensor) -> torch.Tensor:
-    """Eq. (4): the discriminator should call ground truth real and predictions fake."""
-    real = F.binary_cross_entropy_with_logits(real_logits, torch.ones_like(real_logits))
+def discriminator_loss(real_logits: torch.Tensor, fake_logits: torch.Tensor, real_label: float = 1.0) -> torch.Tensor:
+    """Eq. (4): the discriminator should call ground truth real and predictions fake.
+
+    ``real_label`` < 1 is one-sided label smoothing (the target for ground truth). Logits of any
+    shape: per image, or per patch (averaged).
+    """
+    real = F.binary_cross_entropy_with_logits(real_logits, torch.full_like(real_logits, float(real_label)))
     fake = F.binary_cross_entropy_with_logits(fake_logits, torch.zeros_like(fake_logits))
     return real + fake
 

@@ -114,11 +114,7 @@ def build_generator(
         raise ValueError(f"generator: {e.args[0] if e.args else e} (arch='{arch}', encoder='{encoder}')") from None
     except Exception as e:  # hub download failures when offline
         if hub_weights is not None:
-            raise FileNotFoundError(
-                f"generator: could not load '{hub_weights}' weights for encoder '{encoder}' ({type(e).__name__}: {e}). "
-                "Nothing is downloaded at run time: put the weights in the Hugging Face cache, pass "
-                "generator.encoder_weights=/path/to/encoder.pth, or use generator.encoder_weights=null."
-            ) from None
+            raise FileNotFoundError(_imagenet_missing(encoder, e)) from None
         raise
     if encoder_weights not in (None, "imagenet"):
         load_encoder_weights(model, encoder_weights)
@@ -126,6 +122,30 @@ def build_generator(
         load_generator_init(model, init)
     model.advseg_arch = name
     return model
+
+
+def imagenet_source(encoder: str) -> dict[str, str] | None:
+    """Where smp reads an encoder's ImageNet weights: the Hugging Face repo, revision and cache folder."""
+    from huggingface_hub import constants
+    from segmentation_models_pytorch.encoders import encoders
+
+    settings = encoders.get(encoder, {}).get("pretrained_settings", {}).get("imagenet")
+    if not settings or "repo_id" not in settings:
+        return None
+    repo, rev = settings["repo_id"], settings["revision"]
+    folder = Path(constants.HF_HUB_CACHE) / ("models--" + repo.replace("/", "--")) / "snapshots" / rev
+    return {"repo_id": repo, "revision": rev, "folder": str(folder)}
+
+
+def _imagenet_missing(encoder: str, error: Exception) -> str:
+    src = imagenet_source(encoder)
+    why = " ".join(f"{type(error).__name__}: {error}".split())[:160]
+    if src is None:
+        return f"generator.encoder_weights=imagenet: encoder '{encoder}' has no ImageNet weights in smp ({why})"
+    return (f"generator.encoder_weights=imagenet: the ImageNet weights of encoder '{encoder}' could not be read "
+            f"({why}). Offline, fill {src['folder']} with config.json and model.safetensors of {src['repo_id']} "
+            f"(e.g. `huggingface-cli download {src['repo_id']} --revision {src['revision']}` where there is network, "
+            f"then copy the cache), or pass generator.encoder_weights=/path/to/encoder.pth or null")
 
 
 def load_generator_init(model: nn.Module, path: str | Path) -> None:

@@ -28,30 +28,53 @@ SUMMARY_KEYS = ("recall", "precision", "iou", "continuity", "tip_error_mm", "ang
                 "time_ms", "pipeline_time_ms")
 
 
+SUBSAMPLES = 4  # per pixel side: each mask pixel is a unit square of 4 x 4 sample points
+_MARGIN = 0.75  # > sqrt(2)/2: every sample of a ground-truth pixel lies inside the ROI corridor
+
+
 def continuity(pred: np.ndarray, gt: np.ndarray, t_con: float = T_CON) -> float:
     """Share of lines across the ground truth's minimum enclosing rectangle that are continuous.
 
-    The ROI is the minimum-area rectangle of the ground-truth pixels. At each 1-pixel step along
-    its long axis, the line across its short axis is continuous when at least ``t_con`` of its
-    samples are predicted; continuity = continuous lines / long-axis length (pixels).
+    The ROI is the minimum-area rectangle of the ground-truth pixel centres. Along its long axis,
+    in 1-pixel steps, the predicted mask inside the ROI's corridor is compared with the ground
+    truth's own cross-section there; the line is continuous when the prediction fills at least
+    ``t_con`` of it. Continuity = continuous lines / lines that hold ground truth.
+
+    Pixels are unit squares sampled 4 x 4 (not their centres rounded to the nearest grid
+    point), so ground truth against itself is exactly 1 at any angle and width; on a full
+    rectangle the ratio is the paper's (predicted pixels / short-axis length).
     """
     rows, cols = np.nonzero(gt)
     if rows.size == 0:
         return math.nan
-    (cx, cy), (w, h), _ = cv2.minAreaRect(np.column_stack([cols, rows]).astype(np.float32))
-    box = cv2.boxPoints(((cx, cy), (w, h), _)).astype(np.float64)  # corners (x, y)
+    rect = cv2.minAreaRect(np.column_stack([cols, rows]).astype(np.float32))
+    box = cv2.boxPoints(rect).astype(np.float64)  # corners (x, y)
     e1, e2 = box[1] - box[0], box[3] - box[0]
     long_v, short_v = (e1, e2) if np.hypot(*e1) >= np.hypot(*e2) else (e2, e1)
-    n_long = max(int(round(np.hypot(*long_v))), 1)
-    n_short = max(int(round(np.hypot(*short_v))), 1)
-    # Sample the rectangle on a pixel grid: centres of n_long x n_short cells.
-    a = (np.arange(n_long) + 0.5) / n_long
-    b = (np.arange(n_short) + 0.5) / n_short
-    pts = box[0][None, None, :] + a[:, None, None] * long_v + b[None, :, None] * short_v
-    xs = np.clip(np.rint(pts[..., 0]).astype(int), 0, pred.shape[1] - 1)
-    ys = np.clip(np.rint(pts[..., 1]).astype(int), 0, pred.shape[0] - 1)
-    filled = pred[ys, xs].mean(axis=1)
-    return float((filled >= t_con).sum() / n_long)
+    length, width = float(np.hypot(*long_v)), float(np.hypot(*short_v))
+    lu = long_v / length if length > 0 else np.array([1.0, 0.0])
+    su = np.array([-lu[1], lu[0]]) if width == 0 else short_v / width
+    n_bins = int(math.floor(length + 2 * _MARGIN)) + 1
+    offsets = (np.arange(SUBSAMPLES) + 0.5) / SUBSAMPLES - 0.5
+    ox, oy = (a.ravel() for a in np.meshgrid(offsets, offsets))
+
+    def mass_per_line(r: np.ndarray, c: np.ndarray) -> np.ndarray:
+        x = (c[:, None] + ox[None, :]).ravel() - box[0][0]
+        y = (r[:, None] + oy[None, :]).ravel() - box[0][1]
+        u, v = x * lu[0] + y * lu[1], x * su[0] + y * su[1]
+        inside = (v >= -_MARGIN) & (v <= width + _MARGIN) & (u >= -_MARGIN) & (u < n_bins - _MARGIN)
+        bins = np.floor(u[inside] + _MARGIN).astype(int)
+        return np.bincount(bins, minlength=n_bins)[:n_bins] / SUBSAMPLES ** 2
+
+    gt_mass = mass_per_line(rows, cols)
+    # Only predicted pixels near the ROI can fall in its corridor.
+    pr, pc = np.nonzero(pred)
+    dx, dy = pc - box[0][0], pr - box[0][1]
+    pu, pv = dx * lu[0] + dy * lu[1], dx * su[0] + dy * su[1]
+    near = (pv >= -2) & (pv <= width + 2) & (pu >= -2) & (pu <= length + 2)
+    pred_mass = mass_per_line(pr[near], pc[near])
+    lines = gt_mass > 0
+    return float(np.mean(pred_mass[lines] >= t_con * gt_mass[lines] - 1e-9))
 
 
 def _line_distance_mm(needle: DetectedNeedle, point_rc: tuple[float, float], spacing: tuple[float, float]) -> float:

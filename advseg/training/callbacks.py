@@ -3,46 +3,111 @@
 from __future__ import annotations
 
 import math
+import os
+import shutil
 import time
 from pathlib import Path
 from typing import Any
 
 import lightning.pytorch as pl
-from lightning.pytorch.callbacks import Callback, Checkpoint, ModelCheckpoint
+from lightning.pytorch.callbacks import Callback, Checkpoint
 from lightning.pytorch.loggers import TensorBoardLogger
 
-from ..checkpoint import load_checkpoint
 from ..jsonio import write_json
 
+SELECT_RULES = ("last_phase", "supervised", "adversarial", "overall")
 
-class PhaseCheckpoint(Checkpoint):
-    """Saves ``phase1_supervised.ckpt`` and ``phase2_adversarial.ckpt`` at the end of each phase.
 
-    A :class:`Checkpoint` subclass, so Lightning runs it after the module's ``on_train_epoch_end``
-    (the phase's scheduler step is included in the saved state).
+class PhaseBest(Checkpoint):
+    """``best_supervised.ckpt`` and ``best_adversarial.ckpt``: the best epoch of each phase on ``monitor``.
+
+    ``best.ckpt`` is a relative link to the selected one (``select``): ``last_phase`` (the best of
+    the last phase that has epochs: phase 2 for AdvSeg-Net, phase 1 for a baseline), a named
+    phase, or ``overall`` (the better of the two). Best files hold weights and hyperparameters
+    without optimizer state when ``weights_only``; ``last.ckpt`` keeps everything for resuming.
+    A :class:`Checkpoint` subclass, so Lightning runs it after the module's ``on_train_epoch_end``.
     """
 
-    def __init__(self, dirpath: str | Path):
-        self.dirpath = Path(dirpath)
+    def __init__(self, dirpath: str | Path, monitor: str, mode: str = "max", select: str = "last_phase",
+                 weights_only: bool = True):
+        if select not in SELECT_RULES:
+            raise ValueError(f"checkpoint.select={select!r}: must be one of {SELECT_RULES}")
+        self.dirpath, self.monitor, self.mode = Path(dirpath), monitor, mode
+        self.select, self.weights_only = select, bool(weights_only)
+        self.best: dict[str, dict[str, Any]] = {}
+
+    @property
+    def state_key(self) -> str:
+        return "PhaseBest"
+
+    def _better(self, value: float, than: float) -> bool:
+        return value > than if self.mode == "max" else value < than
 
     def on_train_epoch_end(self, trainer: pl.Trainer, module: pl.LightningModule) -> None:
         if trainer.sanity_checking:
             return
-        done = trainer.current_epoch + 1
-        if done == module.supervised_epochs:
-            trainer.save_checkpoint(self.dirpath / "phase1_supervised.ckpt")
-        if module.adversarial_epochs and done == module.total_epochs:
-            trainer.save_checkpoint(self.dirpath / "phase2_adversarial.ckpt")
+        value = trainer.callback_metrics.get(self.monitor)
+        if value is None or not math.isfinite(float(value)):
+            return  # no validation this epoch
+        phase = module.phase_of(trainer.current_epoch)
+        current = self.best.get(phase)
+        if current is not None and not self._better(float(value), current["value"]):
+            return
+        path = self.dirpath / f"best_{phase}.ckpt"
+        trainer.save_checkpoint(path, weights_only=self.weights_only)
+        self.best[phase] = {"value": float(value), "epoch": int(trainer.current_epoch), "phase": phase,
+                            "checkpoint": str(path)}
+        if trainer.is_global_zero:
+            self._link(module)
 
+    def selected(self, module: pl.LightningModule) -> dict[str, Any] | None:
+        """The per-phase best that ``select`` names (None before any validation)."""
+        if self.select == "overall":
+            found = list(self.best.values())
+            if not found:
+                return None
+            top = found[0]
+            for b in found[1:]:
+                top = b if self._better(b["value"], top["value"]) else top
+            return top
+        if self.select == "last_phase":
+            phase = "adversarial" if module.adversarial_epochs else "supervised"
+            return self.best.get(phase) or (self.best.get("supervised") if phase == "adversarial" else None)
+        return self.best.get(self.select)
+
+    def _link(self, module: pl.LightningModule) -> None:
+        chosen = self.selected(module)
+        if chosen is None or not Path(chosen["checkpoint"]).is_file():
+            return
+        link = self.dirpath / "best.ckpt"
+        tmp = self.dirpath / ".best.ckpt.tmp"
+        tmp.unlink(missing_ok=True)
+        try:
+            tmp.symlink_to(Path(chosen["checkpoint"]).name)
+        except OSError:  # no symlinks (some Windows set-ups): a copy
+            shutil.copyfile(chosen["checkpoint"], tmp)
+        os.replace(tmp, link)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"best": self.best}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        # A resume may train into another folder: the files are this run's, under this dirpath.
+        self.best = {phase: {**b, "checkpoint": str(self.dirpath / Path(b["checkpoint"]).name)}
+                     for phase, b in state.get("best", {}).items()}
+
+
+def checkpoint_sizes(ckpt_dir: Path) -> dict[str, int]:
+    """Bytes of each checkpoint file in the folder (a link counts once, as its target)."""
+    return {p.name: p.stat().st_size for p in sorted(Path(ckpt_dir).glob("*.ckpt")) if not p.is_symlink()}
 
 
 class RunSummary(Callback):
-    """Writes ``metrics.json`` (final and best validation metrics) and fills TensorBoard's HPARAMS tab.
-
-    Runs in the process that trains (also under ``ddp_spawn``), on rank 0 only.
+    """Writes ``metrics.json`` (final metrics, the selected best and each phase's best, checkpoint
+    sizes) and fills TensorBoard's HPARAMS tab. Runs in the process that trains, on rank 0 only.
     """
 
-    def __init__(self, out: str | Path, best: ModelCheckpoint, hparams: dict[str, Any]):
+    def __init__(self, out: str | Path, best: PhaseBest, hparams: dict[str, Any]):
         self.out, self.best, self.hparams = Path(out), best, hparams
 
     def on_fit_start(self, trainer: pl.Trainer, module: pl.LightningModule) -> None:
@@ -51,19 +116,20 @@ class RunSummary(Callback):
     def on_fit_end(self, trainer: pl.Trainer, module: pl.LightningModule) -> None:
         if not trainer.is_global_zero:
             return
-        score = self.best.best_model_score
-        best_score = float(score) if score is not None else math.nan
-        best_epoch = None
-        if self.best.best_model_path and Path(self.best.best_model_path).exists():
-            best_epoch = int(load_checkpoint(self.best.best_model_path)["epoch"])
-        metrics = {"monitor": self.best.monitor, "best": {"value": best_score, "epoch": best_epoch,
-                                                          "checkpoint": self.best.best_model_path},
+        chosen = self.best.selected(module)
+        best = {"value": math.nan, "epoch": None, "phase": None, "checkpoint": None, **(chosen or {}),
+                "select": self.best.select}
+        if chosen is not None:
+            best["checkpoint"] = str(self.best.dirpath / "best.ckpt")
+            best["file"] = str(chosen["checkpoint"])
+        metrics = {"monitor": self.best.monitor, "best": best, "best_per_phase": self.best.best,
                    "final": module.last_val_metrics, "epochs_run": trainer.current_epoch,
-                   "global_step": trainer.global_step, "train_seconds": time.time() - self._t0}
+                   "global_step": trainer.global_step, "train_seconds": time.time() - self._t0,
+                   "checkpoint_bytes": checkpoint_sizes(self.best.dirpath)}
         write_json(self.out / "metrics.json", metrics)
         if trainer.logger:
             final = {f"hparam/{k}": v for k, v in module.last_val_metrics.items() if isinstance(v, float)}
-            final["hparam/best"] = best_score
+            final["hparam/best"] = float(best["value"])
             if isinstance(trainer.logger, TensorBoardLogger):  # fills TensorBoard's HPARAMS tab
                 trainer.logger.log_hyperparams(self.hparams, final)
             else:

@@ -22,6 +22,7 @@ import lightning.pytorch as pl
 import numpy as np
 import torch
 import torch.nn as nn
+from torchvision.transforms.functional import gaussian_blur
 
 from ..checkpoint import load_checkpoint, load_state_into
 from ..losses import SegmentationLoss, discriminator_loss, generator_adversarial_loss
@@ -62,7 +63,11 @@ class AdvSegModule(pl.LightningModule):
         self.save_hyperparameters()
         self.automatic_optimization = False
         self.generator = build_generator(**generator)
-        self.discriminator = Discriminator(**discriminator)
+        disc = dict(discriminator)
+        self.real_label = float(disc.pop("real_label", 1.0))
+        self.real_noise = float(disc.pop("real_noise", 0.0))
+        self.real_blur_px = float(disc.pop("real_blur_px", 0.0))
+        self.discriminator = Discriminator(**disc)
         self.seg_loss = SegmentationLoss(loss["terms"])
         self.lambda_adv = self.seg_loss.adversarial_weight
         self.supervised_epochs = int(phases.get("supervised_epochs", 40))
@@ -91,6 +96,15 @@ class AdvSegModule(pl.LightningModule):
 
     def _d(self, mask: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
         return self.discriminator(mask, image if self.discriminator.conditional else None)
+
+    def real_masks(self, y: torch.Tensor) -> torch.Tensor:
+        """Ground truth as the discriminator sees it: optionally blurred and noised (soft like predictions)."""
+        if self.real_blur_px > 0:
+            k = 2 * math.ceil(3 * self.real_blur_px) + 1
+            y = gaussian_blur(y, [k, k], [self.real_blur_px, self.real_blur_px])
+        if self.real_noise > 0:
+            y = (y + self.real_noise * torch.randn_like(y)).clamp(0, 1)
+        return y
 
     # -- optimisation ---------------------------------------------------------------------
     def configure_optimizers(self):
@@ -166,9 +180,9 @@ class AdvSegModule(pl.LightningModule):
         probs = torch.sigmoid(logits).detach()
         for _ in range(self.d_steps):
             self.toggle_optimizer(opt_d)
-            real_logits = self._d(y, x)
+            real_logits = self._d(self.real_masks(y), x)
             fake_logits = self._d(probs, x)
-            d_loss = discriminator_loss(real_logits, fake_logits)
+            d_loss = discriminator_loss(real_logits, fake_logits, self.real_label)
             self._check_finite({"discriminator": d_loss})
             self._update(opt_d, d_loss, self.discriminator.parameters())
             self.untoggle_optimizer(opt_d)

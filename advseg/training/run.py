@@ -27,7 +27,7 @@ from ..data.splits import save_splits
 from ..jsonio import write_json
 from ..models import check_input_size
 from ..sim import SimConfig, simulate_spec
-from .callbacks import PhaseCheckpoint, RunSummary
+from .callbacks import PhaseBest, RunSummary
 from .meta import git_commit, hardware, package_versions
 from .module import AdvSegModule, load_generator_weights
 from .validate import protected_differences, validate_train_config
@@ -112,9 +112,9 @@ def build_trainer(cfg: DictConfig, module: AdvSegModule, out: Path, extra_callba
     if tcfg.get("max_epochs") is None:
         tcfg["max_epochs"] = module.total_epochs
     ckpt_dir = out / "checkpoints"
-    best = ModelCheckpoint(dirpath=ckpt_dir, filename="best", monitor=cfg.monitor, mode=cfg.monitor_mode,
-                           save_top_k=1, auto_insert_metric_name=False, save_on_train_epoch_end=True,
-                           enable_version_counter=False)
+    ck = to_dict(cfg.get("checkpoint")) or {}
+    best = PhaseBest(ckpt_dir, str(cfg.monitor), str(cfg.monitor_mode), select=str(ck.get("select", "last_phase")),
+                     weights_only=bool(ck.get("best_weights_only", True)))
     # Lightning 2.6 writes save_last only in epochs that also wrote a top-k file: keep our own.
     last = ModelCheckpoint(dirpath=ckpt_dir, filename="last", monitor=None, save_top_k=1, save_on_train_epoch_end=True,
                            enable_version_counter=False)
@@ -122,7 +122,7 @@ def build_trainer(cfg: DictConfig, module: AdvSegModule, out: Path, extra_callba
     hparams.update({f"loss/{k}": v for k, v in module.seg_loss.weights.items()}, seed=int(cfg.seed),
                    lambda_adv=module.lambda_adv, supervised_epochs=module.supervised_epochs,
                    adversarial_epochs=module.adversarial_epochs)
-    callbacks = [best, last, PhaseCheckpoint(ckpt_dir), RunSummary(out, best, hparams), *build_callbacks(cfg),
+    callbacks = [best, last, RunSummary(out, best, hparams), *build_callbacks(cfg),
                  *(extra_callbacks or [])]
     return pl.Trainer(default_root_dir=str(out), callbacks=callbacks, logger=build_logger(cfg),
                       use_distributed_sampler=False, **tcfg)
@@ -219,6 +219,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None, extra_callbacks: 
     meta = json.loads(meta_path.read_text()) if resuming and meta_path.is_file() else {
         "seed": int(cfg.seed), "git_commit": git_commit(), "packages": package_versions(), "hardware": hardware(),
         "run_name": cfg.get("run_name"), "loss": module.seg_loss.describe(), "input_shape": list(input_shape),
+        "discriminator": module.discriminator.describe(),
         "pixel_spacing_mm": list(dm.pixel_spacing_mm), "data_root": str(dm.root), "overrides": list(overrides),
         "phases": {"supervised_epochs": module.supervised_epochs, "adversarial_epochs": module.adversarial_epochs}}
     if resuming:

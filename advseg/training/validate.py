@@ -11,10 +11,11 @@ from omegaconf import DictConfig
 
 from ..config import ConfigError, check_number, check_size, select, to_plain
 from ..data.crop import CROP_MODES
+from ..data.datamodule import NORMALISATIONS
+from .callbacks import SELECT_RULES
 
 # Keys the validation loop logs (val/<k>); ``monitor`` must be one of them.
 MONITOR_KEYS = ("val/iou", "val/dice", "val/recall", "val/precision", "val/fp_frames", "val/loss")
-NORMALISATIONS = ("minmax", "unit", "zscore")
 
 
 def validate_train_config(cfg: DictConfig) -> None:
@@ -60,6 +61,9 @@ def validate_train_config(cfg: DictConfig) -> None:
     monitor = select(cfg, "monitor")
     if monitor not in MONITOR_KEYS:
         raise ConfigError(f"monitor={monitor!r}: must be one of {MONITOR_KEYS}")
+    rule = select(cfg, "checkpoint.select", "last_phase")
+    if rule not in SELECT_RULES:
+        raise ConfigError(f"checkpoint.select={rule!r}: must be one of {SELECT_RULES}")
     if select(cfg, "monitor_mode") not in ("min", "max"):
         raise ConfigError(f"monitor_mode={select(cfg, 'monitor_mode')!r}: must be min or max")
 

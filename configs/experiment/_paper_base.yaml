@@ -1,6 +1,6 @@
 # @package _global_
 # The paper's training set-up (Section II-C): 512 x 512 input, batch 8, 40 + 40 epochs, Adam,
-# phase 1 lr 1e-4, phase 2 G 5e-5 / D 1e-5 halved every 8 epochs (train.yaml's optim defaults).
+# ImageNet encoder weights, phase 1 lr 1e-4, phase 2 G 5e-5 / D 1e-5 halved every 8 epochs (train.yaml's optim defaults).
 data:
   image_size: [512, 512]
   batch_size: 8
@@ -13,6 +13,7 @@ data:
     mode: insertion
 generator:
   encoder: resnet34
+  encoder_weights: imagenet   # the paper's ImageNet start (smp's Hugging Face weights; offline: fill the cache it names)
 phases:
   supervised_epochs: 40
   adversarial_epochs: 40

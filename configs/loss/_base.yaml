@@ -2,7 +2,7 @@
 terms:
   bce: {weight: 0.0}
   focal: {weight: 0.0, alpha: 0.75, gamma: 2.0}
-  dice: {weight: 0.0, smooth: 0.0}
+  dice: {weight: 0.0, reduction: mean, smooth: 1.0}   # Eq. (1) per image; mean | sum | none | batch (pooled)
   contextual:
     weight: 0.0
     variant: cosine        # cosine (paper Eq. 2) | cx (Mechrez; the published code)
