@@ -1,9 +1,11 @@
 # python scripts/tune.py hparams_search=paper [experiment=quickstart] [n_trials=20] [storage=URL] [worker_id=K]
+#        [launcher=slurm n_workers=K]   (K worker jobs on one study; a journal file on a shared filesystem by default)
 # Any training override applies to every trial. Re-running the same command continues the study.
 defaults:
   - train
   - _self_
   - hparams_search: paper
+  - launcher: local   # local | submitit_local | slurm: n_workers worker jobs on one shared study
 
 task_name: tune
 study_name: ${hparams_search.name}
@@ -19,6 +21,7 @@ pruner:
   min_resource: 1
   reduction_factor: 3
 worker_id: 0
+n_workers: 1              # with launcher=submitit_local|slurm: this many worker jobs, worker_id 0..n-1
 timeout_s: null
 create_only: false        # create the study and exit (before starting several workers)
 

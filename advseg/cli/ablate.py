@@ -4,6 +4,7 @@ Every (row, seed) is one job: train (or resume) into ``runs/<row>_seed<k>``, the
 ``best.ckpt`` (the rule ``checkpoint.select``: phase 2 for AdvSeg rows) on the suite's test data.
 A run folder is recognised as done by ``run_key.json``: the hash of the run's resolved config and
 the code version. A changed config or code moves the old folder to ``stale/`` and reruns.
+Jobs run here (``launcher=local``) or as submitit jobs (``submitit_local``, ``slurm``).
 """
 
 from __future__ import annotations
@@ -76,10 +77,10 @@ def plan_jobs(cfg: DictConfig, suite: dict, user: list[str], test_root: Path) ->
     out, only, code = Path(cfg.paths.output_dir), set(cfg.get("only") or []), code_version()
     jobs = []
     for row in suite["runs"]:
-        if only and row["name"] not in only and slug(row["name"]) not in only:
-            continue
         for seed in suite["seeds"]:
             run = out / "runs" / f"{slug(row['name'])}_seed{seed}"
+            if only and not only & {row["name"], slug(row["name"]), run.name}:
+                continue
             over = [f"experiment={row['experiment']}", *suite.get("common", []), *row.get("overrides", []), *user,
                     f"seed={seed}", f"run_name='{row['name']}'", f"paths.output_dir={run}"]
             ev = [f"ckpt_path={run / 'checkpoints' / 'best.ckpt'}", f"data.root={test_root}",
@@ -90,34 +91,34 @@ def plan_jobs(cfg: DictConfig, suite: dict, user: list[str], test_root: Path) ->
     return jobs
 
 
-def run_job(job: Job) -> str:
-    """Train (resuming a killed run of the same key) and evaluate one job; returns its run folder."""
-    from ..evaluation import evaluate
-    from ..training.run import train
-    from ..training.runkey import (
-        EVALUATED,
-        MISSING,
-        STALE,
-        TRAINED,
-        retire,
-        run_state,
-        write_key,
-    )
+def prepare_job(job: Job) -> str:
+    """Before a job runs (in the launching process): its state; a stale folder moves to ``stale/``,
+    a folder to (re)train gets this job's ``run_key.json``."""
+    from ..training.runkey import MISSING, RUNNING, STALE, retire, run_state, write_key
 
     state = run_state(job.run, job.key)
     if state == STALE:
         retire(job.run, job.run.parent.parent / "stale")
         state = MISSING
-    if state == EVALUATED:
-        return str(job.run)
-    if state != TRAINED:
+    if state in (MISSING, RUNNING):
+        write_key(job.run, job.key)
+    return state
+
+
+def execute_job(job: Job) -> str:
+    """Train (resuming from ``last.ckpt`` when a killed run left one) and evaluate; in the job's process."""
+    from ..evaluation import evaluate
+    from ..training.run import train
+    from .launcher import global_rank
+
+    if not (job.run / "metrics.json").is_file():
         over = list(job.train_overrides)
         last = job.run / "checkpoints" / "last.ckpt"
         if last.exists():
             over.append(f"ckpt_path={last}")
-        write_key(job.run, job.key)
         train(compose_config("train", over), overrides=over)
-    evaluate(compose_config("eval", job.eval_overrides))
+    if global_rank() == 0:  # one evaluation per job, also under trainer=ddp
+        evaluate(compose_config("eval", job.eval_overrides))
     return str(job.run)
 
 
@@ -141,25 +142,42 @@ def write_suite_report(cfg: DictConfig, suite: dict, user: list[str], test_root:
 
 
 def ablate(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
+    """Every (row, seed) as a job through ``launcher``; the table once every job is evaluated."""
     from ..training.runkey import EVALUATED, run_state
+    from .launcher import JobsFailed, LauncherConfig, Task, is_alive, run_tasks
 
     if task_overrides is None:
         from hydra.core.hydra_config import HydraConfig
 
         task_overrides = list(HydraConfig.get().overrides.task)
     user = strip_overrides(task_overrides, ABLATE_KEYS)
+    lc = LauncherConfig.from_dict(to_dict(cfg.get("launcher")))
     suite = load_suite(str(cfg.suite))
     test_root = _ensure_test_data(suite, Path(cfg.paths.data_dir), to_dict(cfg.get("sim")))
     jobs = plan_jobs(cfg, suite, user, test_root)
-    done, skipped = [], []
+    out = Path(cfg.paths.output_dir)
+    done, skipped, elsewhere, tasks = [], [], [], []
     if not cfg.get("report_only"):
         for job in jobs:
             if run_state(job.run, job.key) == EVALUATED:
                 skipped.append(str(job.run))
-                continue
-            done.append(run_job(job))
+            elif is_alive(job.run):  # submitted by another launcher and still queued or running
+                elsewhere.append(str(job.run))
+            elif prepare_job(job) != EVALUATED:
+                tasks.append(Task(job.name, job.run, execute_job, (job,)))
+        result = run_tasks(tasks, lc, Path(lc.folder or out / "jobs"))
+        done = [str(out / "runs" / n) for n in result["done"]]
+        if result["failed"] or elsewhere:
+            lines = [f"{f['name']}: {f['error'][-200:]} (log: {f['log']})" for f in result["failed"]]
+            lines += [f"{Path(r).name}: still running under another launcher" for r in elsewhere]
+            names = ",".join(f["name"] for f in result["failed"])
+            raise JobsFailed(f"{len(result['failed'])} job(s) failed, {len(elsewhere)} still running; no table "
+                             f"written (report_only=true writes one from what is done):\n  " + "\n  ".join(lines)
+                             + (f"\nresubmit the failed ones alone: scripts/ablate.py suite={cfg.suite} "
+                                f"only=[{names}] (same launcher and overrides)" if names else ""))
     tables = write_suite_report(cfg, suite, user, test_root,
-                                {"runs_trained_or_evaluated": len(done), "runs_skipped": len(skipped)})
+                                {"runs_trained_or_evaluated": len(done), "runs_skipped": len(skipped),
+                                 "launcher": lc.name})
     return {"done": done, "skipped": skipped, "tables": tables, "jobs": jobs}
 
 

@@ -15,7 +15,7 @@ from ..config import CONFIG_DIR
 
 # Modules whose dataclasses are registered as structured configs (imported before composing).
 SCHEMA_MODULES = ("advseg.sim.config", "advseg.needle", "advseg.robot.trial")
-EXIT_BAD_INPUT, EXIT_INTERRUPTED = 2, 130
+EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_JOBS_FAILED = 2, 130, 1
 
 
 class BadInput(Exception):
@@ -78,6 +78,8 @@ def _remove_if_empty(folder: Path | None) -> None:
 def run_verb(target: str, cfg: Any, created: Path | None = None) -> Any:
     """Run ``module:function`` on the config; bad input exits 2 with one line; Ctrl-C exits 130."""
     logging.getLogger("lightning.pytorch").propagate = False  # Lightning prints its own lines
+    from .launcher import JobsFailed
+
     module, _, name = target.partition(":")
     fn = getattr(importlib.import_module(module), name)
     try:
@@ -87,6 +89,9 @@ def run_verb(target: str, cfg: Any, created: Path | None = None) -> Any:
 
         print(interrupted_message(cfg), file=sys.stderr)
         sys.exit(EXIT_INTERRUPTED)
+    except JobsFailed as e:  # not bad input: the jobs ran and some failed; each is listed with its log
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(EXIT_JOBS_FAILED)
     except bad_input_types() as e:
         _remove_if_empty(created)
         print(f"error: {one_line(e)}", file=sys.stderr)

@@ -17,10 +17,12 @@ from ..tune.study import (
     write_report,
 )
 from .entry import BadInput
+from .launcher import JobsFailed, LauncherConfig, Task, run_tasks
 
 # Keys of tune.yaml that are not training overrides.
 TUNE_KEYS = ("n_trials", "study_name", "storage", "sampler", "pruner", "worker_id", "timeout_s", "create_only",
-             "hparams_search", "task_name", "paths.output_dir")
+             "hparams_search", "task_name", "paths.output_dir", "launcher", "n_workers")
+LAUNCH_KEYS = ("launcher", "n_workers", "worker_id")
 
 
 def train_overrides(task_overrides: list[str]) -> list[str]:
@@ -38,6 +40,7 @@ def tune(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
     check_number("n_trials", cfg.n_trials, low=1, integer=True)
     check_number("worker_id", cfg.worker_id, low=0, integer=True)
     check_number("timeout_s", cfg.get("timeout_s"), low=0.0, low_open=True, optional=True)
+    check_number("n_workers", cfg.get("n_workers", 1), low=1, integer=True)
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     hs = to_dict(cfg.hparams_search)
@@ -49,6 +52,9 @@ def tune(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
     if cfg.get("create_only"):
         print(f"study '{study.study_name}' ready at {cfg.storage or out / 'study.journal'}")
         return {"created": study.study_name}
+    lc = LauncherConfig.from_dict(to_dict(cfg.get("launcher")))
+    if lc.name != "local":
+        return launch_workers(cfg, lc, task_overrides, study, space, out)
     base = train_overrides(task_overrides)
     monitor = hs.get("monitor", "val/iou")
 
@@ -72,4 +78,25 @@ def tune(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
         first = failed[0].user_attrs["fail_reason"] if failed else "unknown"
         raise BadInput(f"study '{study.study_name}': all {report['n_trials']} trials failed (first: {first}); "
                        f"see {out / 'trials.csv'}")
+    return report
+
+
+def tune_worker(overrides: list[str], worker_id: int) -> dict:
+    """One worker job of a launched study: the same command with its own ``worker_id``, run here."""
+    over = [*overrides, f"worker_id={worker_id}"]
+    return tune(compose_config("tune", [*over, "launcher=local"]), task_overrides=over)
+
+
+def launch_workers(cfg: DictConfig, lc, task_overrides: list[str], study, space, out: Path) -> dict:
+    """``n_workers`` worker jobs through the launcher on the study just created; the report when all end."""
+    n = int(cfg.get("n_workers", 1))
+    base = strip_overrides(task_overrides, LAUNCH_KEYS)
+    tasks = [Task(f"worker{k}", out / "workers" / f"worker{k}", tune_worker, (base, k)) for k in range(int(n))]
+    result = run_tasks(tasks, lc, Path(lc.folder or out / "jobs"))
+    report = write_report(study, out, space)
+    report["workers"] = result
+    print(f"study '{study.study_name}': {report['n_trials']} trials {report['states']} from {n} worker job(s)")
+    if result["failed"]:
+        raise JobsFailed("worker job(s) failed:\n  " + "\n  ".join(f"{f['name']}: {f['error'][-200:]} (log: {f['log']})"
+                                                                    for f in result["failed"]))
     return report

@@ -5,7 +5,7 @@ Optuna 2, cannot prune and aborts a sweep on a NaN). Each trial composes the ``t
 with the user's overrides plus the sampled values and trains into its own run folder.
 
 - Storage: a journal file in the output folder by default (resumable: re-running continues the
-  study), or any SQLAlchemy URL (``storage=postgresql://...``) for many workers on many machines.
+  study; its lock works on a shared filesystem, so cluster workers can share it), or any SQLAlchemy URL (``storage=postgresql://...``) for many workers on many machines.
 - Workers: each uses ``sampler.seed + worker_id``; ``n_trials`` is a budget for the whole study,
   checked before and after each ``ask`` (a trial asked past the budget by a racing worker is
   closed at once as FAIL with the reason "over budget", not run, and left out of the report).
@@ -91,10 +91,12 @@ def storage_for(storage: str | None, out: Path):
     if storage:
         return storage
     from optuna.storages import JournalStorage
-    from optuna.storages.journal import JournalFileBackend
+    from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
 
     out.mkdir(parents=True, exist_ok=True)
-    return JournalStorage(JournalFileBackend(str(out / "study.journal")))
+    path = str(out / "study.journal")
+    # An open(O_EXCL) lock file works on shared (NFS) filesystems, where cluster workers meet.
+    return JournalStorage(JournalFileBackend(path, lock_obj=JournalFileOpenLock(path)))
 
 
 class StorageError(ValueError):
