@@ -3,9 +3,10 @@
 For each network and thread count: per-frame latency at batch 1 (median) and throughput at batch
 8, plus agreement with eager on simulated frames (max probability difference, IoU of the masks
 at 0.5). Weights are random (speed does not depend on them); every backend runs the same graph,
-exported from the same module.
+exported from the same module. ``--device cuda`` compares TensorRT-free GPU options: eager fp32,
+eager fp16 autocast, torch.compile, and ONNX Runtime's CUDA provider when it is installed.
 
-    python scripts/bench_infer.py [--threads 1 2] [--repeats 20] [--quick]
+    python scripts/bench_infer.py [--threads 1 2] [--repeats 20] [--quick] [--device cpu|cuda]
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ NETS = [("unet", "resnet18", 256), ("unetplusplus", "resnet34", 512)]
 
 
 def timeit(fn, x, repeats: int) -> float:
+    """Median seconds of ``fn(x)``; every backend returns a NumPy array, so GPU work is finished."""
     fn(x)
     fn(x)
     ts = []
@@ -37,16 +39,55 @@ def timeit(fn, x, repeats: int) -> float:
     return float(np.median(ts))
 
 
+def export_onnx(model: torch.nn.Module, size: int, work: Path) -> Path:
+    onnx_path = work / f"m{size}.onnx"
+    if not onnx_path.exists():
+        torch.onnx.export(model.cpu(), (torch.zeros(1, 1, size, size),), str(onnx_path), input_names=["image"],
+                          output_names=["logits"], dynamic_axes={"image": {0: "batch"}, "logits": {0: "batch"}},
+                          opset_version=17, dynamo=False)
+    return onnx_path
+
+
+def cuda_backends(model: torch.nn.Module, size: int, work: Path) -> dict:
+    """GPU options without TensorRT: eager fp32 / fp16 autocast, torch.compile, ONNX Runtime CUDA."""
+    onnx_path = export_onnx(model, size, work)
+    model = model.cuda()
+    out = {}
+
+    def run(m, autocast=False):
+        def f(a):
+            with torch.inference_mode(), torch.autocast("cuda", dtype=torch.float16, enabled=autocast):
+                return m(torch.from_numpy(a).cuda()).float().cpu().numpy()
+        return f
+
+    out["eager"] = run(model)
+    out["eager-fp16-autocast"] = run(model, autocast=True)
+    try:
+        compiled = torch.compile(model)
+        out["torch.compile"] = run(compiled)
+        out["torch.compile"](np.zeros((1, 1, size, size), np.float32))
+    except Exception as e:
+        out.pop("torch.compile", None)
+        print(f"torch.compile unavailable: {type(e).__name__}: {str(e)[:120]}")
+    try:
+        import onnxruntime as ort
+
+        if "CUDAExecutionProvider" in ort.get_available_providers():
+            sess = ort.InferenceSession(str(onnx_path), providers=["CUDAExecutionProvider"])
+            out["onnxruntime-cuda"] = lambda a: sess.run(None, {"image": a})[0]
+        else:
+            print("onnxruntime-cuda unavailable: install onnxruntime-gpu")
+    except ImportError:
+        print("onnxruntime not installed")
+    return out
+
+
 def backends(model: torch.nn.Module, size: int, threads: int, work: Path) -> dict:
     """name -> callable(np.ndarray (N,1,H,W) float32) -> logits (np.ndarray)."""
     import onnxruntime as ort
     import openvino as ov
 
-    x = torch.zeros(1, 1, size, size)
-    onnx_path = work / f"m{size}.onnx"
-    if not onnx_path.exists():
-        torch.onnx.export(model, (x,), str(onnx_path), input_names=["image"], output_names=["logits"],
-                          dynamic_axes={"image": {0: "batch"}, "logits": {0: "batch"}}, opset_version=17, dynamo=False)
+    onnx_path = export_onnx(model, size, work)
     out = {}
 
     def eager(a):
@@ -102,8 +143,11 @@ def main() -> None:
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--quick", action="store_true", help="U-Net/resnet18 at 256 only, 5 repeats")
+    ap.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
     args = ap.parse_args()
+    if args.device == "cuda" and not torch.cuda.is_available():
+        raise SystemExit("--device cuda: no CUDA device")
     from advseg.models import build_generator
     from advseg.training.meta import git_commit, hardware
 
@@ -114,9 +158,10 @@ def main() -> None:
         for arch, enc, size in nets:
             torch.manual_seed(0)
             model = build_generator(arch, enc).eval()
-            for threads in args.threads:
+            for threads in (args.threads if args.device == "cpu" else [torch.get_num_threads()]):
                 torch.set_num_threads(threads)
-                fns = backends(model, size, threads, Path(tmp))
+                fns = (backends(model, size, threads, Path(tmp)) if args.device == "cpu"
+                       else cuda_backends(model, size, Path(tmp)))
                 agree = agreement(fns, size)
                 x1 = np.random.default_rng(0).uniform(size=(1, 1, size, size)).astype(np.float32)
                 x8 = np.random.default_rng(1).uniform(size=(8, 1, size, size)).astype(np.float32)
@@ -126,12 +171,16 @@ def main() -> None:
                     rows.append({"net": f"{arch}/{enc}@{size}", "threads": threads, "backend": name,
                                  "latency_ms": 1000 * lat, "throughput_fps": thr, **agree[name]})
                     print(json.dumps(rows[-1]), flush=True)
-    report = {"rows": rows, "commit": git_commit(), "hardware": hardware(), "torch": torch.__version__}
+    report = {"rows": rows, "commit": git_commit(), "hardware": hardware(), "torch": torch.__version__,
+              "device": args.device}
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "inference.json").write_text(json.dumps(report, indent=1))
-    lines = ["# Inference backends on CPU", "",
-             f"Produced by `python scripts/bench_infer.py` at commit `{report['commit']}`; "
-             f"{report['hardware'].get('processor')}, torch {torch.__version__}, no GPU. Random weights; agreement "
+    stem = "inference" if args.device == "cpu" else "inference_cuda"
+    (args.out / f"{stem}.json").write_text(json.dumps(report, indent=1))
+    card = ", ".join(report["hardware"].get("gpus", [])) if args.device == "cuda" else "no GPU"
+    flags = " ".join(a for a in sys.argv[1:] if a != "--out")
+    lines = [f"# Inference backends on {args.device.upper()}", "",
+             f"Produced by `python scripts/bench_infer.py {flags}".rstrip() + f"` at commit `{report['commit']}`; "
+             f"{report['hardware'].get('processor')}, torch {torch.__version__}, {card}. Random weights; agreement "
              "with eager on simulated frames (probability difference, IoU of the masks at 0.5).", "",
              "| network | threads | backend | latency, batch 1 (ms) | throughput, batch 8 (frames/s) | speed-up vs eager | max abs prob diff | mask IoU |",
              "|---|---|---|---|---|---|---|---|"]
@@ -141,7 +190,7 @@ def main() -> None:
                      f"{eager['latency_ms'] / r['latency_ms']:.2f}x | {r['max_abs_prob_diff']:.1e} | {r['mask_iou']:.4f} |")
     lines += ["", "Target (issue #13): the best CPU backend at least 2x faster than eager at batch 1, mask IoU >= 0.99 "
               "against eager for fp32."]
-    (args.out / "inference.md").write_text("\n".join(lines) + "\n")
+    (args.out / f"{stem}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

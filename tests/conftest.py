@@ -49,3 +49,20 @@ def tiny_run(sim_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("tiny_run")
     train(compose_cfg("train", tiny_train_overrides(out, sim_dataset) + ["debug=fast"]))
     return out
+
+
+TINY_ADV = ["generator.encoder=mobilenet_v2", "generator.decoder_channels=null"]
+
+
+def tiny_suite(tmp_path, data_root, seeds=(0,)) -> dict:
+    """A 3-row ablation suite (a baseline, an AdvSeg row, its lambda_Adv = 0 control) on tiny data."""
+    return {
+        "name": "tiny", "seeds": list(seeds), "baseline": "U-Net Dice",
+        "test_data": {"root": str(data_root), "allow_train_frames": True},
+        "common": [o for o in tiny_train_overrides(tmp_path, data_root) if not o.startswith(("paths.", "generator=", "loss="))]
+        + ["debug=fast", "data.image_size=[64,64]", "data.num_workers=0", "generator.encoder_weights=null"],
+        "runs": [{"name": "U-Net Dice", "experiment": "unet_dice", "overrides": ["phases.adversarial_epochs=0"]},
+                 {"name": "AdvSeg tiny", "experiment": "advsegnet2", "overrides": list(TINY_ADV)},
+                 {"name": "AdvSeg tiny control", "experiment": "advsegnet2",
+                  "overrides": TINY_ADV + ["loss.terms.adversarial.weight=0"]}],
+    }

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import compose_cfg, tiny_train_overrides
+from conftest import TINY_ADV, compose_cfg, tiny_suite, tiny_train_overrides
 
 from advseg.cli.ablate import ablate
 from advseg.cli.gradcam import run_gradcam
@@ -48,17 +48,8 @@ def test_frames_without_prediction_are_reported(two_runs, sim_dataset, tmp_path)
 
 
 def test_ablation_suite_scores_phase_two_skips_by_run_key_and_reruns_a_changed_row(sim_dataset, tmp_path):
-    adv = ["generator.encoder=mobilenet_v2", "generator.decoder_channels=null"]
-    suite = {
-        "name": "tiny", "seeds": [0], "baseline": "U-Net Dice",
-        "test_data": {"root": str(sim_dataset), "allow_train_frames": True},
-        "common": [o for o in tiny_train_overrides(tmp_path, sim_dataset) if not o.startswith(("paths.", "generator=", "loss="))]
-        + ["debug=fast", "data.image_size=[64,64]", "data.num_workers=0", "generator.encoder_weights=null"],
-        "runs": [{"name": "U-Net Dice", "experiment": "unet_dice", "overrides": ["phases.adversarial_epochs=0"]},
-                 {"name": "AdvSeg tiny", "experiment": "advsegnet2", "overrides": adv},
-                 {"name": "AdvSeg tiny control", "experiment": "advsegnet2",
-                  "overrides": adv + ["loss.terms.adversarial.weight=0"]}],
-    }
+    adv = list(TINY_ADV)
+    suite = tiny_suite(tmp_path, sim_dataset)
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(suite))
     over = [f"suite={path}", f"paths.output_dir={tmp_path / 'out'}"]

@@ -11,7 +11,7 @@ from pathlib import Path
 import optuna
 import pytest
 import yaml
-from conftest import compose_cfg, tiny_train_overrides
+from conftest import compose_cfg, tiny_suite, tiny_train_overrides
 
 from advseg.cli.ablate import ablate
 from advseg.cli.launcher import (
@@ -23,22 +23,10 @@ from advseg.cli.launcher import (
 )
 from advseg.cli.tune import tune
 
-ADV = ["generator.encoder=mobilenet_v2", "generator.decoder_channels=null"]
-
 
 def _suite(tmp_path: Path, sim_dataset: Path) -> Path:
-    suite = {
-        "name": "tiny3", "seeds": [0, 1], "baseline": "U-Net Dice",
-        "test_data": {"root": str(sim_dataset), "allow_train_frames": True},
-        "common": [o for o in tiny_train_overrides(tmp_path, sim_dataset) if not o.startswith(("paths.", "generator=", "loss="))]
-        + ["debug=fast", "data.image_size=[64,64]", "data.num_workers=0", "generator.encoder_weights=null"],
-        "runs": [{"name": "U-Net Dice", "experiment": "unet_dice", "overrides": ["phases.adversarial_epochs=0"]},
-                 {"name": "AdvSeg tiny", "experiment": "advsegnet2", "overrides": ADV},
-                 {"name": "AdvSeg tiny control", "experiment": "advsegnet2",
-                  "overrides": ADV + ["loss.terms.adversarial.weight=0"]}],
-    }
     path = tmp_path / "tiny3.yaml"
-    path.write_text(yaml.safe_dump(suite))
+    path.write_text(yaml.safe_dump(tiny_suite(tmp_path, sim_dataset, seeds=(0, 1))))
     return path
 
 
