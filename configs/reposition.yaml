@@ -12,6 +12,8 @@ task_name: reposition
 seed: 0
 ckpt_path: null       # segment the transverse frames with a model instead of ground-truth masks + noise
 model: null           # or an export (scripts/export.py: EXPORT/model.json)
+compare_ground_truth: true   # with a model: also ground-truth masks + noise on the same trials, side by side
+figures: true         # figures/trial_theta<T>_dp<P>.png: a 3-D view of the first trial of each cell
 device: cpu
 grid:                 # the paper's Table II: 3 x 3 cells, 5 trials each
   theta_deg: [5, 10, 15]

@@ -97,6 +97,9 @@ def test_reposition_runs_with_an_exported_model_as_with_its_checkpoint(exports, 
     rows_a = (tmp_path / "a" / "trials.csv").read_text().splitlines()
     rows_b = (tmp_path / "b" / "trials.csv").read_text().splitlines()
     assert rows_a == rows_b  # the same masks, so the same search, fit and repositioning
+    table = (tmp_path / "b" / "table2.md").read_text()
+    assert "### Network in the loop" in table and "### Ground-truth masks + noise (same trials)" in table
+    assert b["ground_truth"]["n_trials"] == 1 and (tmp_path / "b" / "trials_ground_truth.csv").is_file()
     with pytest.raises(ValueError, match="not both"):
         run_reposition(compose_cfg("reposition", common + [f"ckpt_path={ckpt}", f"model={paths['onnx']}",
                                                          f"paths.output_dir={tmp_path / 'c'}"]))

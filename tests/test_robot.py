@@ -1,5 +1,6 @@
 """Robot geometry: frames, the 3-D needle fit, Eq. (6) and simulated repositioning trials."""
 
+import csv
 import json
 import math
 from dataclasses import asdict
@@ -134,6 +135,25 @@ def test_reposition_cli_table_and_reproducibility(tmp_path):
     assert zero["e_p_mm"]["mean"] < 0.1 and zero["e_theta_deg"]["mean"] < 0.2
 
 
+
+
+def test_failures_are_named_per_cell_and_each_cell_has_a_3d_figure(tmp_path):
+    from advseg.cli.reposition import run_reposition
+
+    out = tmp_path / "few"
+    over = ["grid.theta_deg=[5]", "grid.dp_mm=[0,3]", "grid.trials=2", "sensitivity.enabled=false",
+            "search.range_mm=1.0", f"paths.output_dir={out}"]  # 3 transverse frames: fewer than the 5 points a fit needs
+    s = run_reposition(compose_cfg("reposition", over))
+    assert s["n_success"] == 0 and s["failures"] == {"too_few_points": 4}
+    assert all(c["failures"] == {"too_few_points": 2} for c in s["cells"].values())
+    assert "Failures: too_few_points 4" in (out / "table2.md").read_text()
+    rows = list(csv.DictReader((out / "trials.csv").open()))
+    assert {r["failure"] for r in rows} == {"too_few_points"} and all("at least 5 needed" in r["reason"] for r in rows)
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["trial_theta5_dp0.png", "trial_theta5_dp3.png"]
+    ok = run_reposition(compose_cfg("reposition", ["grid.theta_deg=[10]", "grid.dp_mm=[3]", "grid.trials=1",
+                                                   "sensitivity.enabled=false", f"paths.output_dir={tmp_path / 'ok'}"]))
+    assert ok["n_success"] == 1 and ok["failures"] == {}
+    assert (tmp_path / "ok" / "figures" / "trial_theta10_dp3.png").stat().st_size > 10000
 
 
 def test_slice_thickness_study_shape():

@@ -11,6 +11,7 @@ from omegaconf import DictConfig
 
 from ..config import to_dict
 from ..jsonio import write_json
+from ..robot.localize import FAILURES
 from ..robot.trial import (
     NoiseConfig,
     SearchConfig,
@@ -22,23 +23,29 @@ from ..sim import Renderer, SimConfig
 from ..stats import mean_std
 
 
+def _failures(rows: list[dict]) -> dict[str, int]:
+    return {k: n for k in FAILURES if (n := sum(r.get("failure") == k for r in rows))}
+
+
 def summarise_trials(rows: list[dict]) -> dict:
     cells = {}
     for key in sorted({(r["theta_deg"], r["dp_mm"]) for r in rows}):
         sub = [r for r in rows if (r["theta_deg"], r["dp_mm"]) == key]
         cells[f"theta{key[0]:g}_dp{key[1]:g}"] = {
             "theta_deg": key[0], "dp_mm": key[1], "n_trials": len(sub), "n_success": sum(r["success"] for r in sub),
-            "e_p_mm": mean_std(r["e_p_mm"] for r in sub), "e_theta_deg": mean_std(r["e_theta_deg"] for r in sub)}
+            "e_p_mm": mean_std(r["e_p_mm"] for r in sub), "e_theta_deg": mean_std(r["e_theta_deg"] for r in sub),
+            "failures": _failures(sub)}
     return {"n_trials": len(rows), "n_success": int(sum(r["success"] for r in rows)),
             "n_detected_by_monitor": int(sum(r["monitor_flagged"] for r in rows)),
             "e_p_mm": mean_std(r["e_p_mm"] for r in rows), "e_theta_deg": mean_std(r["e_theta_deg"] for r in rows),
-            "cells": cells}
+            "failures": _failures(rows), "cells": cells}
 
 
-def table2_markdown(summary: dict, thetas, dps) -> str:
+def table2_markdown(summary: dict, thetas, dps, title: str | None = None) -> str:
     head = "| dTheta \\ dP | " + " | ".join(f"{p:g} mm" for p in dps) + " |"
-    lines = ["Repositioning errors e_p (mm) / e_theta (deg), mean +- std over the trials of each cell.", "", head,
-             "|---|" + "---|" * len(dps)]
+    lines = ([f"### {title}", ""] if title else []) + [
+        "Repositioning errors e_p (mm) / e_theta (deg), mean +- std over the trials of each cell "
+        "(successful trials / trials).", "", head, "|---|" + "---|" * len(dps)]
     for t in thetas:
         cells = []
         for p in dps:
@@ -50,7 +57,56 @@ def table2_markdown(summary: dict, thetas, dps) -> str:
               f"{summary['e_theta_deg']['mean']:.2f} +- {summary['e_theta_deg']['std']:.2f} deg; "
               f"{summary['n_success']}/{summary['n_trials']} trials with the needle visible again; "
               f"{summary['n_detected_by_monitor']}/{summary['n_trials']} misalignments flagged by the monitor."]
+    if summary.get("failures"):
+        lines += ["", "Failures: " + ", ".join(f"{k} {n}" for k, n in summary["failures"].items()) + " ("
+                  + "; ".join(f"{c['theta_deg']:g} deg / {c['dp_mm']:g} mm: "
+                              + ", ".join(f"{k} {n}" for k, n in c["failures"].items())
+                              for c in summary["cells"].values() if c["failures"]) + ")."]
     return "\n".join(lines) + "\n"
+
+
+def plot_trial_3d(details: dict, row: dict, grid, path: Path) -> None:
+    """Transverse points (coloured by DBSCAN cluster), the fitted line, the true needle, the probe planes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    fig = plt.figure(figsize=(6.5, 5.5))
+    ax = fig.add_subplot(projection="3d")
+    pts, line = details["points"], details.get("line")
+    if len(pts):
+        labels = line.labels if line is not None and line.labels is not None else np.full(len(pts), -1)
+        for lab in sorted(set(labels.tolist())):
+            sel = labels == lab
+            ax.scatter(*pts[sel].T, s=10, label="DBSCAN noise" if lab < 0 else f"cluster {lab}")
+    nd = details["scene"].needle
+    ends = np.array([nd.entry, nd.entry + nd.length * np.asarray(nd.direction)])
+    ax.plot(*ends.T, color="k", lw=2, label="true needle")
+    if line is not None:
+        t = (pts[line.inliers] - line.point) @ line.direction
+        seg = line.at(np.array([t.min() - 5, t.max() + 5]))
+        ax.plot(*seg.T, color="C3", lw=2, ls="--", label="fitted line")
+    w, d = grid.width_mm / 2, grid.depth_mm
+    corners = np.array([[-w, 0, 0, 1], [w, 0, 0, 1], [w, 0, d, 1], [-w, 0, d, 1]]).T
+    for key, colour, name in (("T_mis", "C1", "probe plane, misaligned"), ("T_new", "C2", "probe plane, repositioned")):
+        if key in details:
+            quad = (details[key] @ corners)[:3].T
+            ax.add_collection3d(Poly3DCollection([quad], alpha=0.15, facecolor=colour, edgecolor=colour))
+            ax.plot(*np.vstack([quad, quad[:1]]).T, color=colour, lw=1, label=name)
+    ax.set_box_aspect([float(np.ptp(getattr(ax, f"get_{a}lim")())) for a in "xyz"])  # millimetres alike on all axes
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z, depth (mm)")
+    ax.invert_zaxis()
+    outcome = "success" if row["success"] else f"failed: {row.get('failure')}"
+    ax.set_title(f"dTheta {row['theta_deg']:g} deg, dP {row['dp_mm']:g} mm: {outcome}\n"
+                 f"e_p {row['e_p_mm']:.2f} mm, e_theta {row['e_theta_deg']:.2f} deg", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def _plot(rows: list[dict], path: Path) -> None:
@@ -72,9 +128,37 @@ def _plot(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def _grid(cfg: DictConfig, sim, renderer, trial, search, segment) -> list:
+    """The prepared trials of the grid (rendered and segmented once; noise is applied later)."""
+    seed, prepared = int(cfg.seed), []
+    for i, t in enumerate(cfg.grid.theta_deg):
+        for j, p in enumerate(cfg.grid.dp_mm):
+            for k in range(int(cfg.grid.trials)):
+                s = int(np.random.SeedSequence([seed, i, j, k]).generate_state(1)[0])
+                prepared.append(prepare_trial(s, float(t), float(p), sim, renderer, trial, search, segment))
+    return prepared
+
+
+def _write_rows(rows: list[dict], summary: dict, out: Path, suffix: str = "") -> None:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with (out / f"trials{suffix}.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys, restval="")
+        w.writeheader()
+        w.writerows(rows)
+    with (out / f"table2{suffix}.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["theta_deg", "dp_mm", "n_trials", "n_success", "e_p_mean", "e_p_std", "e_theta_mean", "e_theta_std",
+                    *FAILURES])
+        for c in summary["cells"].values():
+            w.writerow([c["theta_deg"], c["dp_mm"], c["n_trials"], c["n_success"], c["e_p_mm"]["mean"],
+                        c["e_p_mm"]["std"], c["e_theta_deg"]["mean"], c["e_theta_deg"]["std"],
+                        *[c["failures"].get(k, 0) for k in FAILURES]])
+
+
 def run_reposition(cfg: DictConfig) -> dict:
+    """Table II: with a model (``ckpt_path=`` or ``model=``) segmenting the transverse frames, side by side
+    with ground-truth masks + noise on the same trials (``compare_ground_truth``); else the latter alone."""
     out = Path(cfg.paths.output_dir)
-    out.mkdir(parents=True, exist_ok=True)
     sim = SimConfig.from_dict(to_dict(cfg.sim))
     trial = TrialConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in to_dict(cfg.trial).items()})
     search = SearchConfig(**to_dict(cfg.search))
@@ -88,36 +172,38 @@ def run_reposition(cfg: DictConfig) -> dict:
 
         seg = Segmenter.from_model(cfg.get("model") or cfg.ckpt_path, device=str(cfg.get("device", "cpu")))
         segment = lambda image: seg.predict(image).mask  # noqa: E731
+    out.mkdir(parents=True, exist_ok=True)
     thetas, dps = list(cfg.grid.theta_deg), list(cfg.grid.dp_mm)
-    seed = int(cfg.seed)
-    prepared = []
-    for i, t in enumerate(thetas):
-        for j, p in enumerate(dps):
-            for k in range(int(cfg.grid.trials)):
-                s = int(np.random.SeedSequence([seed, i, j, k]).generate_state(1)[0])
-                prepared.append(prepare_trial(s, float(t), float(p), sim, renderer, trial, search, segment))
-    rows = [evaluate_trial(d, noise, search, trial, renderer, noise_seed=d.seed + 1) for d in prepared]
+    prepared = _grid(cfg, sim, renderer, trial, search, segment)
+    details = [{} for _ in prepared]
+    rows = [evaluate_trial(d, noise, search, trial, renderer, noise_seed=d.seed + 1, details=x)
+            for d, x in zip(prepared, details)]
     summary = summarise_trials(rows)
-    summary["config"] = {"noise": asdict(noise), "search": asdict(search), "trial": asdict(trial), "seed": seed,
-                         "segmentation": str(cfg.get("model") or cfg.get("ckpt_path")) if segment
-                         else "ground-truth masks + noise"}
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    with (out / "trials.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys, restval="")
-        w.writeheader()
-        w.writerows(rows)
-    with (out / "table2.csv").open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["theta_deg", "dp_mm", "n_trials", "n_success", "e_p_mean", "e_p_std", "e_theta_mean", "e_theta_std"])
-        for c in summary["cells"].values():
-            w.writerow([c["theta_deg"], c["dp_mm"], c["n_trials"], c["n_success"], c["e_p_mm"]["mean"],
-                        c["e_p_mm"]["std"], c["e_theta_deg"]["mean"], c["e_theta_deg"]["std"]])
-    (out / "table2.md").write_text(table2_markdown(summary, thetas, dps))
+    source = str(cfg.get("model") or cfg.get("ckpt_path")) if segment else "ground-truth masks + noise"
+    summary["config"] = {"noise": asdict(noise), "search": asdict(search), "trial": asdict(trial), "seed": int(cfg.seed),
+                         "segmentation": source}
+    _write_rows(rows, summary, out)
+    text = table2_markdown(summary, thetas, dps, f"Network in the loop ({source})" if segment else None)
+    if segment is not None and cfg.get("compare_ground_truth", True):
+        gt_rows = [evaluate_trial(d, noise, search, trial, renderer, noise_seed=d.seed + 1)
+                   for d in _grid(cfg, sim, renderer, trial, search, None)]
+        summary["ground_truth"] = summarise_trials(gt_rows)
+        _write_rows(gt_rows, summary["ground_truth"], out, "_ground_truth")
+        text += "\n" + table2_markdown(summary["ground_truth"], thetas, dps, "Ground-truth masks + noise (same trials)")
+    (out / "table2.md").write_text(text)
     _plot(rows, out / "errors.png")
+    if cfg.get("figures", True):
+        (out / "figures").mkdir(exist_ok=True)
+        seen = set()
+        for row, x in zip(rows, details):  # the first trial of each cell
+            key = (row["theta_deg"], row["dp_mm"])
+            if key not in seen:
+                seen.add(key)
+                plot_trial_3d(x, row, renderer.grid, out / "figures" / f"trial_theta{key[0]:g}_dp{key[1]:g}.png")
     if cfg.sensitivity.enabled:
         summary["sensitivity"] = sensitivity(prepared, noise, search, trial, renderer, list(cfg.sensitivity.scales), out)
     write_json(out / "results.json", summary)
-    print((out / "table2.md").read_text())
+    print(text)
     return summary
 
 

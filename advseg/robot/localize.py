@@ -17,9 +17,18 @@ from sklearn.cluster import DBSCAN
 from ..geometry import fit_line
 from ..needle import DetectionConfig, find_needle
 
+FAILURES = ("no_short_line", "too_few_points", "no_cluster", "ransac_failed", "not_visible_after")
+
 
 class NeedleNotFound(RuntimeError):
-    """Too few detections, or no consensus line: the needle could not be localised."""
+    """Too few detections, or no consensus line: the needle could not be localised.
+
+    ``kind`` names the step that failed: ``too_few_points``, ``no_cluster`` or ``ransac_failed``.
+    """
+
+    def __init__(self, message: str, kind: str = "too_few_points"):
+        super().__init__(message)
+        self.kind = kind
 
 
 def short_line_point(mask: np.ndarray, spacing: tuple[float, float], mode: str = "centre",
@@ -46,6 +55,7 @@ class Line3D:
     inliers: np.ndarray  # boolean mask over the input points
     rms_mm: float  # RMS distance of the inliers to the line
     n_points: int
+    labels: np.ndarray | None = None  # DBSCAN cluster of each input point (-1: noise)
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         v = np.asarray(points, float) - self.point
@@ -60,23 +70,26 @@ def fit_needle_3d(points: np.ndarray, eps_mm: float = 1.5, min_samples: int = 3,
     """DBSCAN outlier removal (largest cluster), RANSAC line, least-squares refit on the inliers."""
     pts = np.asarray(points, float).reshape(-1, 3)
     if len(pts) < min_points:
-        raise NeedleNotFound(f"needle not found: {len(pts)} detection(s), at least {min_points} needed")
+        raise NeedleNotFound(f"needle not found: {len(pts)} detection(s), at least {min_points} needed", "too_few_points")
     labels = DBSCAN(eps=eps_mm, min_samples=min_samples).fit(pts).labels_
     clustered = labels >= 0
     if not clustered.any():
-        raise NeedleNotFound(f"needle not found: DBSCAN (eps {eps_mm} mm) found no cluster in {len(pts)} points")
+        raise NeedleNotFound(f"needle not found: DBSCAN (eps {eps_mm} mm) found no cluster in {len(pts)} points",
+                             "no_cluster")
     biggest = np.bincount(labels[clustered]).argmax()
     keep = labels == biggest
     if keep.sum() < min_points:
-        raise NeedleNotFound(f"needle not found: the largest cluster has {int(keep.sum())} points, {min_points} needed")
+        raise NeedleNotFound(f"needle not found: the largest cluster has {int(keep.sum())} points, {min_points} needed",
+                             "too_few_points")
     sub = pts[keep]
     model, inl = ransac(sub, LineModelND, min_samples=2, residual_threshold=residual_mm, max_trials=max_trials,
                         rng=np.random.default_rng(seed))
     if model is None or inl is None or inl.sum() < min_points:
-        raise NeedleNotFound(f"needle not found: no RANSAC consensus of {min_points} points within {residual_mm} mm")
+        raise NeedleNotFound(f"needle not found: no RANSAC consensus of {min_points} points within {residual_mm} mm",
+                             "ransac_failed")
     c, d = fit_line(sub[inl])
     inliers = np.zeros(len(pts), bool)
     inliers[np.flatnonzero(keep)[inl]] = True
-    line = Line3D(c, d, inliers, 0.0, len(pts))
+    line = Line3D(c, d, inliers, 0.0, len(pts), labels)
     line.rms_mm = float(np.sqrt(np.mean(line.distance(pts[inliers]) ** 2)))
     return line

@@ -137,8 +137,12 @@ def prepare_trial(seed: int, theta_deg: float, dp_mm: float, sim: SimConfig, ren
 
 
 def evaluate_trial(data: TrialData, noise: NoiseConfig, search: SearchConfig, trial: TrialConfig,
-                   renderer: Renderer, noise_seed: int) -> dict:
-    """Apply the noise models to a prepared trial, fit the needle, reposition, and score."""
+                   renderer: Renderer, noise_seed: int, details: dict | None = None) -> dict:
+    """Apply the noise models to a prepared trial, fit the needle, reposition, and score.
+
+    A failed trial's ``failure`` is one of :data:`~advseg.robot.localize.FAILURES`. ``details``, when
+    given, receives the points, the fit and the poses (for the 3-D figure).
+    """
     rng = np.random.default_rng(noise_seed)
     grid = renderer.grid
     E = _random_rigid(rng, noise.calibration_mm, noise.calibration_deg)  # believed = true . E
@@ -159,12 +163,16 @@ def evaluate_trial(data: TrialData, noise: NoiseConfig, search: SearchConfig, tr
         believed = T @ E @ _random_rigid(rng, noise.tracking_mm, noise.tracking_deg) @ translation(y=lag)
         points.append(apply(believed, p))
     out = {"theta_deg": data.theta_deg, "dp_mm": data.dp_mm, "seed": data.seed, "n_points": len(points),
-           "monitor_flagged": data.monitor_flagged}
+           "monitor_flagged": data.monitor_flagged, "n_short_lines": sum(d is not None for d in data.detections)}
+    if details is not None:
+        details.update(points=np.array(points).reshape(-1, 3), T_mis=data.T_mis, scene=data.scene)
     try:
         line = fit_needle_3d(np.array(points), search.dbscan_eps_mm, search.dbscan_min_samples,
                              search.ransac_residual_mm, search.ransac_max_trials, search.min_points, seed=noise_seed)
     except NeedleNotFound as e:
-        return {**out, "found": False, "success": False, "e_p_mm": math.nan, "e_theta_deg": math.nan, "reason": str(e)}
+        kind = "no_short_line" if out["n_short_lines"] == 0 else e.kind
+        return {**out, "found": False, "success": False, "e_p_mm": math.nan, "e_theta_deg": math.nan,
+                "failure": kind, "reason": str(e)}
     believed_mis = data.T_mis @ E @ _random_rigid(rng, noise.tracking_mm, noise.tracking_deg)
     adj = reposition(line.point, line.direction, believed_mis)
     delta = compose(translation(y=adj.dp_mm), rot_z(adj.dtheta_deg))
@@ -181,7 +189,12 @@ def evaluate_trial(data: TrialData, noise: NoiseConfig, search: SearchConfig, tr
     e_p, e_th = plane_errors(moved_needle.entry + 0.5 * nd.length * nd.direction, nd.direction, T_new)
     scene_after = replace(data.scene, needle=moved_needle)
     vis = visible_length(scene_after, T_new, renderer)
-    return {**out, "found": True, "success": bool(vis >= trial.success_fraction * data.reference_length_mm),
+    success = bool(vis >= trial.success_fraction * data.reference_length_mm)
+    if details is not None:
+        details.update(line=line, T_new=T_new, needle_after=moved_needle)
+    return {**out, "found": True, "success": success, "failure": "" if success else "not_visible_after",
+            "reason": "" if success else (f"needle visible over {vis:.1f} mm after repositioning, under "
+                                          f"{trial.success_fraction:g} x {data.reference_length_mm:.1f} mm in plane"),
             "e_p_mm": e_p, "e_theta_deg": e_th, "dp_applied_mm": adj.dp_mm, "dtheta_applied_deg": adj.dtheta_deg,
             "fit_rms_mm": line.rms_mm, "n_inliers": int(line.inliers.sum()), "visible_after_mm": vis,
             "visible_in_plane_mm": data.reference_length_mm}
