@@ -142,3 +142,18 @@ def test_ddp_code_path_with_two_cpu_processes(sim_dataset, tmp_path):
     m = _metrics(out)
     assert m["epochs_run"] == 2 and m["global_step"] == 3
     assert (out / "checkpoints" / "best_adversarial.ckpt").exists()
+
+
+def test_validation_reports_each_kind_of_frame(tmp_path):
+    from advseg.sim import SimConfig, simulate_dataset
+
+    data = tmp_path / "both"
+    simulate_dataset(data, SimConfig(), n_sweeps=6, frames_per_sweep=4, image_size=(96, 96), seed=2, mode="both")
+    out = tmp_path / "run"
+    train(make_cfg(out, data, "debug=fast", "trainer.limit_val_batches=null", "data.val_fraction=0.34",
+                   "data.image_size=[96,96]", "data.multiple=32"))
+    final = _metrics(out)["final"]
+    assert final["n_frames_insertion"] > 0 and final["n_frames_transverse"] > 0
+    assert final["n_frames_insertion"] + final["n_frames_transverse"] == final["n_frames"]
+    assert 0.0 <= final["iou_insertion"] <= 1.0 and 0.0 <= final["iou_transverse"] <= 1.0
+    assert "iou_composite" not in final  # no composite frame in this dataset

@@ -19,6 +19,7 @@ from .format import (
     DatasetInfo,
     frame_file,
     list_stems,
+    read_manifest,
     read_png,
     to_unit_float,
 )
@@ -39,6 +40,11 @@ def normalise(img: np.ndarray, mode: str) -> np.ndarray:
     if mode == "zscore":
         return (x - x.mean()) / (x.std() + 1e-6)
     raise ValueError(f"normalise must be one of {NORMALISATIONS}, got '{mode}'")
+
+
+def frame_modes(root: Path) -> dict[str, str]:
+    """Frame id -> its kind from the manifest (insertion, transverse, composite); empty without one."""
+    return {r["id"]: r.get("mode", "") for r in (read_manifest(root) or []) if "id" in r}
 
 
 def item_seed(seed: int, epoch: int, index: int) -> int:
@@ -85,7 +91,10 @@ class EpochSampler(Sampler[int]):
 
 
 class NeedleDataset(Dataset):
-    """Frames of one split: ``{"image": 1xHxW float, "mask": 1xHxW float, "id": str}``.
+    """Frames of one split: ``{"image": 1xHxW float, "mask": 1xHxW float, "id": str, "mode": str}``.
+
+    ``mode`` is the frame's kind from the manifest (``insertion``, ``transverse``, ``composite``;
+    empty when unknown), so validation can report each kind of frame on its own.
 
     Order: read -> crop to the imaging field (``crop=auto``) -> normalise -> aspect-preserving
     resize -> augment (train only) -> pad. A key
@@ -101,10 +110,11 @@ class NeedleDataset(Dataset):
         normalisation: str = "minmax",
         seed: int = 0,
         crop: str = "none",
+        modes: dict[str, str] | None = None,
     ):
         self.root, self.ids = Path(root), list(ids)
         self.letterbox, self.augment, self.normalisation, self.seed = letterbox, augment, normalisation, int(seed)
-        self.crop = crop
+        self.crop, self.modes = crop, dict(modes or {})
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -131,7 +141,8 @@ class NeedleDataset(Dataset):
             img, mask = out["image"], out["mask"] > 0
         img = self.letterbox.pad(np.ascontiguousarray(img, dtype=np.float32), p)
         mask = self.letterbox.pad(mask.astype(np.float32), p)
-        return {"image": torch.from_numpy(img)[None], "mask": torch.from_numpy(mask)[None], "id": self.ids[i]}
+        return {"image": torch.from_numpy(img)[None], "mask": torch.from_numpy(mask)[None], "id": self.ids[i],
+                "mode": self.modes.get(self.ids[i], "")}
 
 
 class NeedleDataModule(pl.LightningDataModule):
@@ -189,8 +200,9 @@ class NeedleDataModule(pl.LightningDataModule):
         if self.splits_out:
             save_splits(self.splits, self.splits_out, {"root": str(self.root), **self.split_args})
         aug = build_augmentation(self.augment_spec, seed=self.seed)
+        modes = {r: frame_modes(r) for r in filter(None, (self.root, self.test_root))}
         mk = lambda root, ids, a=None: NeedleDataset(root, ids, self.letterbox, a, self.normalisation, self.seed,
-                                                         self.crop)  # noqa: E731
+                                                     self.crop, modes[root])  # noqa: E731
         self.datasets = {
             "train": mk(self.root, self.splits["train"], aug),
             "val": mk(self.root, self.splits["val"]),

@@ -36,6 +36,8 @@ from .optim import (
     steps_per_batch,
 )
 
+VAL_MODES = ("insertion", "transverse", "composite")  # validation frames reported per kind, as the manifest names them
+
 
 class NonFiniteLossError(RuntimeError):
     """A loss term became NaN or infinite; the message names the term, the epoch and the step."""
@@ -76,6 +78,7 @@ class AdvSegModule(pl.LightningModule):
         self.grad_clip = float(optim.get("grad_clip") or 0.0)
         self.val_cfg = {"threshold": 0.5, "n_overlays": 4, **(val or {})}
         self._val = MaskStats(self.val_cfg["threshold"])
+        self._val_modes = {m: MaskStats(self.val_cfg["threshold"]) for m in VAL_MODES}
         self._overlays: list[torch.Tensor] = []
         self.last_val_metrics: dict[str, float] = {}
 
@@ -214,6 +217,8 @@ class AdvSegModule(pl.LightningModule):
     # -- validation -----------------------------------------------------------------------
     def on_validation_epoch_start(self) -> None:
         self._val.reset()
+        for stats in self._val_modes.values():
+            stats.reset()
         self._overlays = []
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
@@ -223,6 +228,11 @@ class AdvSegModule(pl.LightningModule):
         self.log("val/loss", total, on_epoch=True, batch_size=x.shape[0], sync_dist=True)
         probs = torch.sigmoid(logits)
         self._val.update(probs, y)
+        modes = batch.get("mode") or []
+        for mode, stats in self._val_modes.items():
+            sel = [i for i, m in enumerate(modes) if m == mode]
+            if sel:
+                stats.update(probs[sel], y[sel])
         if len(self._overlays) < self.val_cfg["n_overlays"]:
             k = self.val_cfg["n_overlays"] - len(self._overlays)
             for img, gt, pr in zip(x[:k], y[:k], probs[:k]):
@@ -234,6 +244,11 @@ class AdvSegModule(pl.LightningModule):
         if sums.ndim > 1:
             sums = sums.sum(0)
         metrics = MaskStats.summarise(sums)
+        for mode, stats in self._val_modes.items():  # each kind of frame on its own (val/iou_transverse, ...)
+            part = self.all_gather(stats.tensor(self.device))
+            part = MaskStats.summarise(part.sum(0) if part.ndim > 1 else part)
+            if part["n_frames"]:
+                metrics.update({f"iou_{mode}": part["iou"], f"n_frames_{mode}": part["n_frames"]})
         self.log_dict({f"val/{k}": v for k, v in metrics.items() if k != "iou"})
         self.log("val/iou", metrics["iou"], prog_bar=True)
         self.last_val_metrics = {**metrics, "loss": float(self.trainer.callback_metrics.get("val/loss", math.nan))}
