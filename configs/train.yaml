@@ -41,6 +41,7 @@ optim:                     # any torch.optim class per phase: optim.supervised._
 
 val:
   threshold: 0.5
+  loss: null               # val/loss (every loss term again per validation batch): null = only when monitor=val/loss
   n_overlays: 4            # validation frames logged as image | truth | prediction
 
 hydra:

@@ -52,6 +52,7 @@ def test_both_phases_run_and_write_a_complete_run_folder(sim_dataset, tmp_path):
     assert meta["loss"]["contextual_vgg_weights"] == "random" and meta["loss"]["adversarial_weight"] == 0.1
     assert meta["discriminator"]["head"] == "flatten" and meta["discriminator"]["receptive_field_px"] == [64, 64]
     assert set(m["final"]) >= {"iou", "dice", "recall", "precision", "fp_frames"}
+    assert m["final"]["loss"] is None  # val/loss is not computed unless asked for or monitored
     assert any((out / "tensorboard").iterdir())
     ckpt = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
     assert not any(k.startswith("seg_loss.") for k in ckpt["state_dict"])  # VGG19 is not saved
@@ -59,7 +60,7 @@ def test_both_phases_run_and_write_a_complete_run_folder(sim_dataset, tmp_path):
 
 def test_resume_mid_phase_two_matches_uninterrupted_run(sim_dataset, tmp_path):
     common = ("phases.supervised_epochs=1", "phases.adversarial_epochs=2", "trainer.limit_train_batches=2",
-              "trainer.limit_val_batches=2", "logger=none")
+              "trainer.limit_val_batches=2", "logger=none", "val.loss=true")
     full = tmp_path / "full"
     train(make_cfg(full, sim_dataset, *common))
     cut = tmp_path / "cut"
@@ -157,3 +158,11 @@ def test_validation_reports_each_kind_of_frame(tmp_path):
     assert final["n_frames_insertion"] + final["n_frames_transverse"] == final["n_frames"]
     assert 0.0 <= final["iou_insertion"] <= 1.0 and 0.0 <= final["iou_transverse"] <= 1.0
     assert "iou_composite" not in final  # no composite frame in this dataset
+
+
+def test_validation_loss_is_computed_when_monitored(sim_dataset, tmp_path):
+    out = tmp_path / "vl"
+    best = train(make_cfg(out, sim_dataset, "debug=fast", "monitor=val/loss", "monitor_mode=min"))
+    m = _metrics(out)
+    assert m["final"]["loss"] is not None and m["final"]["loss"] > 0 and best == pytest.approx(
+        m["best_per_phase"]["adversarial"]["value"])

@@ -76,7 +76,10 @@ class AdvSegModule(pl.LightningModule):
         self.adversarial_epochs = int(phases.get("adversarial_epochs", 40))
         self.g_steps, self.d_steps = int(phases.get("g_steps", 1)), int(phases.get("d_steps", 1))
         self.grad_clip = float(optim.get("grad_clip") or 0.0)
-        self.val_cfg = {"threshold": 0.5, "n_overlays": 4, **(val or {})}
+        self.val_cfg = {"threshold": 0.5, "n_overlays": 4, "loss": None, **(val or {})}
+        # The validation loss costs a second pass of every loss term (VGG19 features for CL) per
+        # validation batch; computed when asked for or monitored (val.loss: null = only then).
+        self.val_loss = bool(self.val_cfg["loss"]) if self.val_cfg["loss"] is not None else monitor == "val/loss"
         self._val = MaskStats(self.val_cfg["threshold"])
         self._val_modes = {m: MaskStats(self.val_cfg["threshold"]) for m in VAL_MODES}
         self._overlays: list[torch.Tensor] = []
@@ -224,8 +227,9 @@ class AdvSegModule(pl.LightningModule):
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         x, y = batch["image"], batch["mask"]
         logits = self.generator(x)
-        total, _ = self.seg_loss(logits, y)
-        self.log("val/loss", total, on_epoch=True, batch_size=x.shape[0], sync_dist=True)
+        if self.val_loss:
+            total, _ = self.seg_loss(logits, y)
+            self.log("val/loss", total, on_epoch=True, batch_size=x.shape[0], sync_dist=True)
         probs = torch.sigmoid(logits)
         self._val.update(probs, y)
         modes = batch.get("mode") or []
