@@ -10,7 +10,7 @@ data:
     frames_per_sweep: 40
     image_size: [657, 671]
     seed: 0
-    mode: both             # insertion and transverse sweeps: the model serves the monitor and the transverse search
+    mode: insertion
 generator:
   encoder: resnet34
   encoder_weights: imagenet   # the paper's ImageNet start (smp's Hugging Face weights; offline: fill the cache it names)

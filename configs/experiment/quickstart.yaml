@@ -17,7 +17,7 @@ data:
     frames_per_sweep: 16
     image_size: [128, 128]
     seed: 0
-    mode: both             # insertion and transverse sweeps: the model serves the monitor and the transverse search
+    mode: insertion
     composite_fraction: 0.5
 generator:
   encoder: resnet18
