@@ -156,6 +156,46 @@ def test_failures_are_named_per_cell_and_each_cell_has_a_3d_figure(tmp_path):
     assert (tmp_path / "ok" / "figures" / "trial_theta10_dp3.png").stat().st_size > 10000
 
 
+@pytest.mark.parametrize("s0,s1", [(0.0, 50.0), (10.0, 40.0), (25.0, 50.0)])
+def test_a_straight_fit_through_a_bent_needle_has_the_analytic_bias(s0, s1):
+    from advseg.geometry import fit_line
+    from advseg.robot.nonrigid import (
+        cantilever_deflection,
+        straight_fit_slope,
+        tip_deflection_mm,
+    )
+
+    L = 50.0
+    tip = tip_deflection_mm(2.0, L)
+    assert tip == 2.0 and tip_deflection_mm(2.0, 25.0) == pytest.approx(0.25)  # grows as the cube of the length
+    assert cantilever_deflection(L, L, tip) == pytest.approx(tip) and cantilever_deflection(0.0, L, tip) == 0.0
+    s = np.linspace(s0, s1, 20001)  # the shaft along x, bent along y
+    pts = np.column_stack([s, cantilever_deflection(s, L, tip), np.zeros_like(s)])
+    _, d = fit_line(pts)
+    measured = math.degrees(math.atan2(abs(d[1]), abs(d[0])))
+    expected = math.degrees(math.atan(straight_fit_slope(L, tip, s0, s1)))
+    assert measured == pytest.approx(expected, abs=1e-3)
+    assert expected > 0.5  # 2 mm of tip deflection tilts the fitted line by a degree or more
+
+
+def test_bending_and_compression_bias_the_repositioning(tmp_path):
+    from advseg.cli.reposition import run_reposition
+
+    off = [f"noise.{k}=0" for k in ("tracking_mm", "tracking_deg", "calibration_mm", "calibration_deg", "latency_ms",
+                                     "segmentation_jitter_mm", "outlier_rate", "dropout_rate", "deformation_per_mm")]
+    grid = ["grid.theta_deg=[10]", "grid.dp_mm=[3]", "grid.trials=3", "figures=false", "sensitivity.scales=[0,1,3]"]
+    s = run_reposition(compose_cfg("reposition", grid + off + [f"paths.output_dir={tmp_path}"]))
+    bend = s["sensitivity"]["bending"]
+    e = [bend[k]["e_theta_deg"]["mean"] for k in ("x0", "x1", "x3")]
+    assert e[0] < 0.1 < e[1] < e[2]  # no bending: exact; 1 mm and 3 mm of tip deflection: growing angle errors
+    # Axial compression tilts the fitted line in depth only: the plane (e_p, e_theta) does not notice.
+    comp = s["sensitivity"]["compression"]
+    assert comp["x3"]["fit_angle_error_deg"]["mean"] > comp["x0"]["fit_angle_error_deg"]["mean"] + 0.3
+    assert abs(comp["x3"]["e_theta_deg"]["mean"] - comp["x0"]["e_theta_deg"]["mean"]) < 0.05
+    assert bend["x3"]["fit_angle_error_deg"]["mean"] > bend["x1"]["fit_angle_error_deg"]["mean"]
+    assert "| bending |" in (tmp_path / "sensitivity.md").read_text()
+
+
 def test_slice_thickness_study_shape():
     from advseg.sim.slice_thickness import analytic_length, slice_thickness_study
 

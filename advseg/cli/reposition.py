@@ -214,25 +214,38 @@ SOURCES = {
     "segmentation": ("segmentation_jitter_mm",),
     "outliers": ("outlier_rate",),
     "deformation": ("deformation_per_mm",),
+    "bending": ("bend_mm",),
+    "compression": ("compression",),
 }
+# Levels a source is scaled from when its configured level is 0 (off by default): a 1 mm tip
+# deflection at 50 mm, a 2 % axial strain.
+REFERENCE_LEVELS = {"bend_mm": 1.0, "compression": 0.02}
 
 
 def sensitivity(prepared, noise: NoiseConfig, search, trial, renderer, scales, out: Path) -> dict:
-    """Each noise source alone, at ``scale x`` its configured level (the others off), over the same trials."""
+    """Each noise source alone, at ``scale x`` its configured level (the others off), over the same trials.
+
+    A source that is off by default is scaled from :data:`REFERENCE_LEVELS` instead.
+    """
     zero = NoiseConfig(**{k: 0.0 for k in asdict(noise)})
     res = {}
     for name, fields in SOURCES.items():
         res[name] = {}
         for sc in scales:
-            nz = replace(zero, **{f: getattr(noise, f) * sc for f in fields})
+            nz = replace(zero, **{f: (getattr(noise, f) or REFERENCE_LEVELS.get(f, 0.0)) * sc for f in fields})
             rows = [evaluate_trial(d, nz, search, trial, renderer, noise_seed=d.seed + 1) for d in prepared]
             s = summarise_trials(rows)
-            res[name][f"x{sc:g}"] = {"e_p_mm": s["e_p_mm"], "e_theta_deg": s["e_theta_deg"], "n_success": s["n_success"]}
-    lines = ["| source alone | " + " | ".join(f"x{s:g}: e_p / e_theta" for s in scales) + " |",
+            res[name][f"x{sc:g}"] = {"e_p_mm": s["e_p_mm"], "e_theta_deg": s["e_theta_deg"], "n_success": s["n_success"],
+                                     "fit_angle_error_deg": mean_std(r.get("fit_angle_error_deg", np.nan) for r in rows)}
+    lines = ["| source alone | " + " | ".join(f"x{s:g}: e_p / e_theta / fit" for s in scales) + " |",
              "|---|" + "---|" * len(scales)]
     for name, by_scale in res.items():
         lines.append(f"| {name} | " + " | ".join(
-            f"{v['e_p_mm']['mean']:.2f} / {v['e_theta_deg']['mean']:.2f}" for v in by_scale.values()) + " |")
-    (out / "sensitivity.md").write_text("Mean repositioning errors (mm / deg) with one noise source at a time.\n\n"
-                                        + "\n".join(lines) + "\n")
+            f"{v['e_p_mm']['mean']:.2f} / {v['e_theta_deg']['mean']:.2f} / {v['fit_angle_error_deg']['mean']:.2f}"
+            for v in by_scale.values()) + " |")
+    levels = ", ".join(f"{k} {v:g}" for k, v in REFERENCE_LEVELS.items())
+    (out / "sensitivity.md").write_text(
+        "Mean repositioning errors e_p (mm) / e_theta (deg), and the 3-D angle between the fitted line and the true "
+        f"needle (deg), with one noise source at a time (sources off by default scaled from: {levels}).\n\n"
+        + "\n".join(lines) + "\n")
     return res

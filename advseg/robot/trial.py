@@ -16,8 +16,13 @@ Noise sources (all from config, :class:`NoiseConfig`):
 - latency: image/pose time-stamp offset, a shift of ``speed * latency`` along the sweep;
 - segmentation jitter (mm, in the image plane), outlier detections (random points) and dropouts;
 - tissue deformation: the needle moves with the tissue the probe drags while it is repositioned,
-  ``deformation_per_mm`` per mm of probe motion (translation + footprint half-length x rotation),
-  a crude stand-in for the non-rigid effects that make real errors grow with misalignment.
+  ``deformation_per_mm`` per mm of probe motion (translation + footprint half-length x rotation);
+- needle bending (``bend_mm``): a cantilever shaft (:mod:`advseg.robot.nonrigid`) whose tip
+  deflection at 50 mm inserted length is ``bend_mm`` and grows as the cube of the length, bent in a
+  random direction per trial. The transverse points lie on the bent shaft, and the errors are
+  measured against its entry-to-tip chord (the straight line the new plane should hold);
+- tissue compression (``compression``): the probe pressed on the skin during the search shortens
+  the depths of the detected points by this axial strain.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from ..sim import Renderer, SimConfig, misaligned_pose, sample_scene
 from ..sim.render import needle_visibility
 from ..transforms import apply, compose, invert, make_transform, rot_z, translation
 from .localize import NeedleNotFound, fit_needle_3d, short_line_point
+from .nonrigid import bend_direction, cantilever_deflection, tip_deflection_mm
 from .reposition import plane_errors, reposition
 
 
@@ -51,6 +57,8 @@ class NoiseConfig:
     outlier_rate: float = 0.05
     dropout_rate: float = 0.05
     deformation_per_mm: float = 0.03
+    bend_mm: float = 0.0       # tip deflection at 50 mm inserted length (cantilever, grows as length^3)
+    compression: float = 0.0   # axial strain of the tissue under the probe during the transverse search
 
 
 @config_node("search")
@@ -145,6 +153,10 @@ def evaluate_trial(data: TrialData, noise: NoiseConfig, search: SearchConfig, tr
     """
     rng = np.random.default_rng(noise_seed)
     grid = renderer.grid
+    nd = data.scene.needle
+    # Bending draws from its own stream, so switching it on leaves every other noise draw as it was.
+    bend_tip = tip_deflection_mm(noise.bend_mm, nd.length) if noise.bend_mm > 0 else 0.0
+    bend_dir = bend_direction(np.random.default_rng([noise_seed, 7]), nd.direction) if bend_tip else np.zeros(3)
     E = _random_rigid(rng, noise.calibration_mm, noise.calibration_deg)  # believed = true . E
     lag = search.speed_mm_s * noise.latency_ms / 1000.0
     points = []
@@ -152,16 +164,20 @@ def evaluate_trial(data: TrialData, noise: NoiseConfig, search: SearchConfig, tr
     for T, det in zip(data.search_poses, data.detections):
         if rng.uniform() < noise.dropout_rate:
             continue
-        if rng.uniform() < noise.outlier_rate:
+        outlier = rng.uniform() < noise.outlier_rate
+        if outlier:
             det = (rng.uniform(0, grid.rows - 1), rng.uniform(0, grid.cols - 1))
         elif det is None:
             continue
         p = grid.to_probe(*det)
+        on_shaft = apply(T, p)
         if noise.segmentation_jitter_mm > 0:
             p = p + np.array([rng.normal(0, noise.segmentation_jitter_mm), 0.0, rng.normal(0, noise.segmentation_jitter_mm)])
-        p[2] = min(max(p[2], 0.0), depth)
+        p[2] = min(max(p[2] * (1.0 - noise.compression), 0.0), depth)
         believed = T @ E @ _random_rigid(rng, noise.tracking_mm, noise.tracking_deg) @ translation(y=lag)
-        points.append(apply(believed, p))
+        bent = 0.0 if outlier or not bend_tip else cantilever_deflection((on_shaft - nd.entry) @ nd.direction,
+                                                                          nd.length, bend_tip)
+        points.append(apply(believed, p) + bent * bend_dir)
     out = {"theta_deg": data.theta_deg, "dp_mm": data.dp_mm, "seed": data.seed, "n_points": len(points),
            "monitor_flagged": data.monitor_flagged, "n_short_lines": sum(d is not None for d in data.detections)}
     if details is not None:
@@ -178,7 +194,6 @@ def evaluate_trial(data: TrialData, noise: NoiseConfig, search: SearchConfig, tr
     delta = compose(translation(y=adj.dp_mm), rot_z(adj.dtheta_deg))
     T_new = data.T_mis @ E @ delta @ invert(E)  # the motion is commanded through the believed calibration
 
-    nd = data.scene.needle
     moved = abs(adj.dp_mm) + trial.footprint_half_mm * math.radians(abs(adj.dtheta_deg))
     drag = np.zeros(3)
     if noise.deformation_per_mm > 0:
@@ -186,7 +201,13 @@ def evaluate_trial(data: TrialData, noise: NoiseConfig, search: SearchConfig, tr
         lateral /= max(np.linalg.norm(lateral), 1e-12)
         drag = rng.normal(0.0, noise.deformation_per_mm * moved) * lateral
     moved_needle = replace(nd, entry=nd.entry + drag)
-    e_p, e_th = plane_errors(moved_needle.entry + 0.5 * nd.length * nd.direction, nd.direction, T_new)
+    if bend_tip:  # the bent shaft's entry-to-tip chord is the line the new plane should hold
+        chord = nd.length * np.asarray(nd.direction) + bend_tip * bend_dir
+        moved_needle = replace(moved_needle, direction=chord / np.linalg.norm(chord), length=float(np.linalg.norm(chord)))
+    e_p, e_th = plane_errors(moved_needle.entry + 0.5 * moved_needle.length * moved_needle.direction,
+                             moved_needle.direction, T_new)
+    truth = moved_needle.direction if bend_tip else np.asarray(nd.direction)
+    fit_angle = math.degrees(math.acos(min(1.0, abs(float(np.dot(line.direction, truth)) / np.linalg.norm(truth)))))
     scene_after = replace(data.scene, needle=moved_needle)
     vis = visible_length(scene_after, T_new, renderer)
     success = bool(vis >= trial.success_fraction * data.reference_length_mm)
@@ -196,5 +217,6 @@ def evaluate_trial(data: TrialData, noise: NoiseConfig, search: SearchConfig, tr
             "reason": "" if success else (f"needle visible over {vis:.1f} mm after repositioning, under "
                                           f"{trial.success_fraction:g} x {data.reference_length_mm:.1f} mm in plane"),
             "e_p_mm": e_p, "e_theta_deg": e_th, "dp_applied_mm": adj.dp_mm, "dtheta_applied_deg": adj.dtheta_deg,
-            "fit_rms_mm": line.rms_mm, "n_inliers": int(line.inliers.sum()), "visible_after_mm": vis,
+            "fit_rms_mm": line.rms_mm, "fit_angle_error_deg": fit_angle, "n_inliers": int(line.inliers.sum()),
+            "visible_after_mm": vis,
             "visible_in_plane_mm": data.reference_length_mm}
