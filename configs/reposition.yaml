@@ -22,6 +22,14 @@ grid:                 # the paper's Table II: 3 x 3 cells, 5 trials each
 sensitivity:
   enabled: true
   scales: [0, 1, 2, 4]
+calibrate:            # calibrate.enabled=true: noise levels that match the paper's Table II (calibrated/)
+  enabled: false
+  deformation_per_mm: [0.03, 0.1, 0.2, 0.3]
+  drag_rotation_per_deg: [0.0, 0.05, 0.1, 0.2]
+  calibration_scale: [1, 3]
+  bend_mm: [0.0, 1.0, 2.0]
+  target: {e_p_mm: 1.51, e_theta_deg: 1.25}   # the paper's overall errors (45 trials, ex vivo)
+  min_spearman: 0.5   # both errors must grow with the misalignment size (Spearman rho over the cells)
 
 hydra:
   run:

@@ -202,9 +202,83 @@ def run_reposition(cfg: DictConfig) -> dict:
                 plot_trial_3d(x, row, renderer.grid, out / "figures" / f"trial_theta{key[0]:g}_dp{key[1]:g}.png")
     if cfg.sensitivity.enabled:
         summary["sensitivity"] = sensitivity(prepared, noise, search, trial, renderer, list(cfg.sensitivity.scales), out)
+    if cfg.get("calibrate") and cfg.calibrate.enabled:
+        summary["calibration"] = calibrate(prepared, noise, search, trial, renderer, to_dict(cfg.calibrate),
+                                           list(cfg.sensitivity.scales), out / "calibrated", thetas, dps)
     write_json(out / "results.json", summary)
     print(text)
     return summary
+
+
+def misalignment_size_mm(theta_deg: float, dp_mm: float, footprint_half_mm: float) -> float:
+    """One number per cell for trend tests: the probe motion the correction needs (mm at the footprint's end)."""
+    return abs(dp_mm) + footprint_half_mm * np.radians(abs(theta_deg))
+
+
+def trend(summary: dict, footprint_half_mm: float) -> dict[str, float]:
+    """Spearman rho between each cell's misalignment size and its mean e_p / e_theta."""
+    from scipy.stats import spearmanr
+
+    cells = list(summary["cells"].values())
+    size = [misalignment_size_mm(c["theta_deg"], c["dp_mm"], footprint_half_mm) for c in cells]
+    out = {}
+    for key in ("e_p_mm", "e_theta_deg"):
+        means = [c[key]["mean"] for c in cells]
+        out[key] = float(spearmanr(size, means).statistic) if len(cells) > 2 and np.all(np.isfinite(means)) else np.nan
+    return out
+
+
+def calibrate(prepared, noise: NoiseConfig, search, trial, renderer, ccfg: dict, scales, out: Path, thetas, dps) -> dict:
+    """Noise levels at which the simulated Table II matches the paper's in magnitude and trend.
+
+    A grid over the non-rigid and calibration levels (``calibrate.*``); a level set qualifies when
+    the Spearman rho of both errors against the misalignment size exceeds ``min_spearman``; among
+    those, the one whose overall means are closest to the paper's (largest relative difference) wins.
+    At the winner: its Table II (success counts) and the sensitivity to each source.
+    """
+    import itertools
+
+    target = ccfg["target"]
+    results = []
+    for d, r, c, b in itertools.product(ccfg["deformation_per_mm"], ccfg["drag_rotation_per_deg"],
+                                        ccfg["calibration_scale"], ccfg["bend_mm"]):
+        nz = replace(noise, deformation_per_mm=float(d), drag_rotation_per_deg=float(r), bend_mm=float(b),
+                     calibration_mm=noise.calibration_mm * float(c), calibration_deg=noise.calibration_deg * float(c))
+        rows = [evaluate_trial(x, nz, search, trial, renderer, noise_seed=x.seed + 1) for x in prepared]
+        s = summarise_trials(rows)
+        rho = trend(s, trial.footprint_half_mm)
+        rel = max(abs(s["e_p_mm"]["mean"] - target["e_p_mm"]) / target["e_p_mm"],
+                  abs(s["e_theta_deg"]["mean"] - target["e_theta_deg"]) / target["e_theta_deg"])
+        results.append({"noise": {"deformation_per_mm": float(d), "drag_rotation_per_deg": float(r),
+                                  "calibration_scale": float(c), "bend_mm": float(b)},
+                         "e_p_mm": s["e_p_mm"], "e_theta_deg": s["e_theta_deg"], "n_success": s["n_success"],
+                         "spearman": rho, "max_relative_difference": rel, "_noise": nz, "_summary": s})
+    ok = [x for x in results if min(x["spearman"].values()) > float(ccfg["min_spearman"])]
+    best = min(ok or results, key=lambda x: x["max_relative_difference"])
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table2.md").write_text(table2_markdown(best["_summary"], thetas, dps, "At the calibrated noise levels"))
+    sens = sensitivity(prepared, best["_noise"], search, trial, renderer, scales, out)
+    public = [{k: v for k, v in x.items() if not k.startswith("_")} for x in results]
+    report = {"target": target, "min_spearman": float(ccfg["min_spearman"]), "n_level_sets": len(results),
+              "n_qualifying": len(ok), "best": {k: v for k, v in best.items() if not k.startswith("_")},
+              "noise": asdict(best["_noise"]), "grid": public, "sensitivity": sens}
+    write_json(out / "calibration.json", report)
+    ranked = sorted(ok or results, key=lambda x: x["max_relative_difference"])[:8]
+    lines = ["Noise levels against the paper's Table II (e_p 1.51 +- 0.95 mm, e_theta 1.25 +- 0.79 deg, errors growing "
+             "with misalignment). Qualifying: Spearman rho of both errors against the misalignment size (dP + "
+             f"{trial.footprint_half_mm:g} mm x dTheta) above {ccfg['min_spearman']}; {len(ok)} of {len(results)} level sets "
+             "qualify. Closest first:", "",
+             "| deformation (mm/mm) | rotation drag (deg/deg) | calibration x | bend (mm) | e_p (mm) | e_theta (deg) | "
+             "rho e_p | rho e_theta | max rel. diff | success |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for x in ranked:
+        n = x["noise"]
+        lines.append(f"| {n['deformation_per_mm']:g} | {n['drag_rotation_per_deg']:g} | {n['calibration_scale']:g} | "
+                     f"{n['bend_mm']:g} | {x['e_p_mm']['mean']:.2f} +- {x['e_p_mm']['std']:.2f} | "
+                     f"{x['e_theta_deg']['mean']:.2f} +- {x['e_theta_deg']['std']:.2f} | {x['spearman']['e_p_mm']:.2f} | "
+                     f"{x['spearman']['e_theta_deg']:.2f} | {100 * x['max_relative_difference']:.0f} % | "
+                     f"{x['n_success']}/{len(prepared)} |")
+    (out / "calibration.md").write_text("\n".join(lines) + "\n")
+    return report["best"]
 
 
 SOURCES = {
@@ -214,12 +288,13 @@ SOURCES = {
     "segmentation": ("segmentation_jitter_mm",),
     "outliers": ("outlier_rate",),
     "deformation": ("deformation_per_mm",),
+    "rotation drag": ("drag_rotation_per_deg",),
     "bending": ("bend_mm",),
     "compression": ("compression",),
 }
 # Levels a source is scaled from when its configured level is 0 (off by default): a 1 mm tip
-# deflection at 50 mm, a 2 % axial strain.
-REFERENCE_LEVELS = {"bend_mm": 1.0, "compression": 0.02}
+# deflection at 50 mm, a 2 % axial strain, 0.1 degree of needle turn per degree of probe rotation.
+REFERENCE_LEVELS = {"bend_mm": 1.0, "compression": 0.02, "drag_rotation_per_deg": 0.1}
 
 
 def sensitivity(prepared, noise: NoiseConfig, search, trial, renderer, scales, out: Path) -> dict:

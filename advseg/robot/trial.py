@@ -16,7 +16,8 @@ Noise sources (all from config, :class:`NoiseConfig`):
 - latency: image/pose time-stamp offset, a shift of ``speed * latency`` along the sweep;
 - segmentation jitter (mm, in the image plane), outlier detections (random points) and dropouts;
 - tissue deformation: the needle moves with the tissue the probe drags while it is repositioned,
-  ``deformation_per_mm`` per mm of probe motion (translation + footprint half-length x rotation);
+  ``deformation_per_mm`` per mm of probe motion (translation + footprint half-length x rotation),
+  and turns with it, ``drag_rotation_per_deg`` degrees per degree of probe rotation;
 - needle bending (``bend_mm``): a cantilever shaft (:mod:`advseg.robot.nonrigid`) whose tip
   deflection at 50 mm inserted length is ``bend_mm`` and grows as the cube of the length, bent in a
   random direction per trial. The transverse points lie on the bent shaft, and the errors are
@@ -57,6 +58,7 @@ class NoiseConfig:
     outlier_rate: float = 0.05
     dropout_rate: float = 0.05
     deformation_per_mm: float = 0.03
+    drag_rotation_per_deg: float = 0.0  # needle turns with the tissue: deg (1 sigma) per deg of probe rotation
     bend_mm: float = 0.0       # tip deflection at 50 mm inserted length (cantilever, grows as length^3)
     compression: float = 0.0   # axial strain of the tissue under the probe during the transverse search
 
@@ -195,19 +197,24 @@ def evaluate_trial(data: TrialData, noise: NoiseConfig, search: SearchConfig, tr
     T_new = data.T_mis @ E @ delta @ invert(E)  # the motion is commanded through the believed calibration
 
     moved = abs(adj.dp_mm) + trial.footprint_half_mm * math.radians(abs(adj.dtheta_deg))
+    searched = nd.length * np.asarray(nd.direction) + bend_tip * bend_dir  # entry to tip of the shaft the search saw
+    fit_angle = math.degrees(math.acos(min(1.0, abs(float(line.direction @ searched)) / np.linalg.norm(searched))))
     drag = np.zeros(3)
     if noise.deformation_per_mm > 0:
         lateral = np.cross([0.0, 0.0, 1.0], nd.direction)
         lateral /= max(np.linalg.norm(lateral), 1e-12)
         drag = rng.normal(0.0, noise.deformation_per_mm * moved) * lateral
     moved_needle = replace(nd, entry=nd.entry + drag)
+    if noise.drag_rotation_per_deg > 0:  # the tissue turns the needle (and its bend) about the vertical at the entry
+        turn = Rotation.from_rotvec(np.radians(rng.normal(0.0, noise.drag_rotation_per_deg * abs(adj.dtheta_deg)))
+                                    * np.array([0.0, 0.0, 1.0]))
+        moved_needle = replace(moved_needle, direction=turn.apply(moved_needle.direction))
+        bend_dir = turn.apply(bend_dir)
     if bend_tip:  # the bent shaft's entry-to-tip chord is the line the new plane should hold
-        chord = nd.length * np.asarray(nd.direction) + bend_tip * bend_dir
+        chord = moved_needle.length * np.asarray(moved_needle.direction) + bend_tip * bend_dir
         moved_needle = replace(moved_needle, direction=chord / np.linalg.norm(chord), length=float(np.linalg.norm(chord)))
     e_p, e_th = plane_errors(moved_needle.entry + 0.5 * moved_needle.length * moved_needle.direction,
                              moved_needle.direction, T_new)
-    truth = moved_needle.direction if bend_tip else np.asarray(nd.direction)
-    fit_angle = math.degrees(math.acos(min(1.0, abs(float(np.dot(line.direction, truth)) / np.linalg.norm(truth)))))
     scene_after = replace(data.scene, needle=moved_needle)
     vis = visible_length(scene_after, T_new, renderer)
     success = bool(vis >= trial.success_fraction * data.reference_length_mm)
