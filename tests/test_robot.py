@@ -196,6 +196,26 @@ def test_bending_and_compression_bias_the_repositioning(tmp_path):
     assert "| bending |" in (tmp_path / "sensitivity.md").read_text()
 
 
+def test_calibration_picks_the_closest_qualifying_level_set(tmp_path):
+    from advseg.cli.reposition import run_reposition
+
+    over = ["grid.theta_deg=[5,15]", "grid.dp_mm=[0,6]", "grid.trials=2", "figures=false", "sensitivity.scales=[0,1]",
+            "calibrate.enabled=true", "calibrate.deformation_per_mm=[0.03,0.3]", "calibrate.drag_rotation_per_deg=[0,0.2]",
+            "calibrate.calibration_scale=[1]", "calibrate.bend_mm=[0]", "calibrate.min_spearman=-1",
+            f"paths.output_dir={tmp_path}"]
+    run_reposition(compose_cfg("reposition", over))
+    report = json.loads((tmp_path / "calibrated" / "calibration.json").read_text())
+    assert report["n_level_sets"] == 4 and report["n_qualifying"] == 4
+    best = report["best"]
+    assert best["max_relative_difference"] == min(x["max_relative_difference"] for x in report["grid"])
+    by = {(x["noise"]["deformation_per_mm"], x["noise"]["drag_rotation_per_deg"]): x for x in report["grid"]}
+    assert by[(0.3, 0.0)]["e_p_mm"]["mean"] > by[(0.03, 0.0)]["e_p_mm"]["mean"]  # more drag, larger e_p
+    assert by[(0.03, 0.2)]["e_theta_deg"]["mean"] > by[(0.03, 0.0)]["e_theta_deg"]["mean"]  # turning, larger e_theta
+    assert report["noise"]["deformation_per_mm"] == best["noise"]["deformation_per_mm"]
+    for f in ("calibration.md", "table2.md", "sensitivity.md"):
+        assert (tmp_path / "calibrated" / f).is_file()
+
+
 def test_slice_thickness_study_shape():
     from advseg.sim.slice_thickness import analytic_length, slice_thickness_study
 
