@@ -86,7 +86,7 @@ def bare(args) -> None:
             for k in ("supervised", "generator", "discriminator")}
     sch = to_dict(cfg.scheduler)
     scheds = {k: torch.optim.lr_scheduler.StepLR(opts[k], step_size=int(sch[k]["step_size"]), gamma=float(sch[k]["gamma"]))
-              for k in opts}
+              for k in opts if sch.get(k)}  # phase 1: constant (scheduler.supervised: null)
     stats = MaskStats(0.5)
     out.mkdir(parents=True, exist_ok=True)
     n_sup, n_adv = int(cfg.phases.supervised_epochs), int(cfg.phases.adversarial_epochs)
@@ -111,7 +111,8 @@ def bare(args) -> None:
             d_loss.backward()
             opts["discriminator"].step()
         for k in (("supervised",) if epoch < n_sup else ("generator", "discriminator")):
-            scheds[k].step()
+            if k in scheds:
+                scheds[k].step()
         gen.eval()
         stats.reset()
         with torch.no_grad():
