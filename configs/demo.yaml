@@ -9,7 +9,7 @@ defaults:
 
 task_name: demo
 heldout:
-  n_sweeps: 4
+  n_sweeps: 8            # mode=both with half composites: 4 composite, 2 insertion, 2 transverse sweeps
   frames_per_sweep: 16
   seed: 1000             # the training data use seed 0: other scenes, other tissue
   n_overlays: 4

@@ -111,6 +111,20 @@ def test_composite_dataset_same_seed_same_bytes(tmp_path):
     assert kinds.count("composite") >= 6 and "synthetic" not in kinds and "bgs/bg" in kinds
 
 
+def test_both_modes_survive_composites(tmp_path):
+    """mode=both with half the sweeps composites: the simulated half still alternates insertion/transverse."""
+    import csv
+
+    _write_backgrounds(tmp_path / "bgs")
+    cfg = SimConfig()
+    cfg.background.root = str(tmp_path / "bgs")
+    out = simulate_dataset(tmp_path / "d", cfg, 8, 1, (48, 48), seed=3, mode="both", composite_fraction=0.5)
+    with (out / "manifest.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    by_sweep = {r["sweep"]: r["mode"] for r in rows}
+    assert sorted(by_sweep.values()) == ["composite"] * 4 + ["insertion"] * 2 + ["transverse"] * 2
+
+
 def _framed(rng, H, W, top, left, h, w, margin):
     img = np.full((H, W), margin, np.uint8)
     img[top:top + h, left:left + w] = _speckle(rng, (h, w))

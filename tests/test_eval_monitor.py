@@ -54,6 +54,11 @@ def test_checkpoint_evaluation_on_the_validation_split(tiny_run, sim_dataset, tm
     val = json.loads((tiny_run / "splits.json").read_text())["val"]
     assert m["n_frames"] == len(val)  # the run's own splits.json was found next to the checkpoint
     assert m["time_ms"]["n"] == len(val) and m["pipeline_time_ms"]["mean"] >= m["time_ms"]["mean"]
+    # every scored frame lands in exactly one mode's summary; the overall IoU is their frame-weighted mean
+    by_mode = m["by_mode"]
+    assert sum(s["n_frames"] for s in by_mode.values()) == len(val)
+    weighted = sum(s["iou"]["mean"] * s["iou"]["n"] for s in by_mode.values()) / sum(s["iou"]["n"] for s in by_mode.values())
+    assert weighted == pytest.approx(m["iou"]["mean"], abs=1e-9)
 
 
 @pytest.mark.parametrize("misalign,offset", [(12.0, 0.0), (4.0, 3.0)])

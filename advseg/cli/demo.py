@@ -49,6 +49,7 @@ def demo(cfg: DictConfig) -> dict:
         f"held-out sweeps:       {root} ({summary.get('n_frames')} frames, seed {held['seed']}"
         + (f"; {frac:.0%} composites on held-out real backgrounds)" if frac else ")"),
         f"IoU:                   {_fmt(summary, 'iou')}",
+        *(f"  {m + ':':<20} {_fmt(s, 'iou')}" for m, s in summary.get("by_mode", {}).items()),
         f"tip error:             {_fmt(summary, 'tip_error_mm', ' mm')}",
         f"angle error:           {_fmt(summary, 'angle_error_deg', ' deg')}",
         f"missed / false frames: {summary.get('missed_frames')} / {summary.get('false_positive_frames')}",

@@ -166,8 +166,9 @@ def evaluate(cfg: DictConfig) -> dict:
             mask = (mask > 0) if mask.ndim == 2 else (mask[..., 0] > 0)
             pr_n = find_needle(mask, spacing, needle_cfg)
         res = evaluate_frame(mask, gt, spacing, needle_cfg, t_con, pred_needle=pr_n)
-        row = {"id": fid, "sweep": manifest.get(fid, {}).get("sweep", fid), "frame": manifest.get(fid, {}).get("frame", 0),
-               **res.metrics, **timing}
+        rec = manifest.get(fid, {})
+        row = {"id": fid, "sweep": rec.get("sweep", fid), "frame": rec.get("frame", 0),
+               **({"mode": rec["mode"]} if rec.get("mode") else {}), **res.metrics, **timing}
         if pr_n is not None:
             row.update(pred_tip_row=pr_n.tip[0], pred_tip_col=pr_n.tip[1], pred_angle_deg=pr_n.angle_deg)
         rows.append(row)
@@ -180,6 +181,9 @@ def evaluate(cfg: DictConfig) -> dict:
         w.writeheader()
         w.writerows(rows)
     summary = summarise(rows)
+    modes = sorted({r["mode"] for r in rows if r.get("mode")})
+    if modes:  # simulated folders: insertion, transverse and composite frames scored apart as well
+        summary["by_mode"] = {m: summarise([r for r in rows if r.get("mode") == m]) for m in modes}
     summary["source"] = {"ckpt_path": str(ckpt) if ckpt else None, "predictions_dir": str(pred_dir) if pred_dir else None,
                          "checkpoint_phase": checkpoint_phase(ckpt) if ckpt else None,
                          "data_root": str(root), "split": data.get("split", "all"),

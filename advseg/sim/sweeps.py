@@ -141,9 +141,11 @@ def simulate_dataset(
     if not 0.0 <= composite_fraction <= 1.0:
         raise ValueError(f"composite_fraction must be in [0, 1], got {composite_fraction}")
     renderer = Renderer(cfg, rows, cols)
-    modes = sweep_modes(mode, n_sweeps)
     children = np.random.SeedSequence(seed).spawn(n_sweeps)
     composite = [int((k + 1) * composite_fraction) > int(k * composite_fraction) for k in range(n_sweeps)]
+    # Modes alternate over the simulated sweeps only, so composites never take all of one mode's sweeps.
+    pure = iter(sweep_modes(mode, n_sweeps - sum(composite)))
+    modes = ["composite" if c else next(pure) for c in composite]
     backgrounds = load_backgrounds(cfg.background) if any(composite) else []
     order = np.random.default_rng([seed, 1]).permutation(len(backgrounds)) if backgrounds else []
 

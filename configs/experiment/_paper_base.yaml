@@ -10,7 +10,8 @@ data:
     frames_per_sweep: 40
     image_size: [657, 671]
     seed: 0
-    mode: insertion
+    mode: both              # insertion and transverse sweeps: the model serves the robot loop too
+    composite_fraction: 0.5 # half the sweeps on real needle-free tissue (the vendored background library)
 generator:
   encoder: resnet34
   encoder_weights: imagenet   # the paper's ImageNet start (smp's Hugging Face weights; offline: fill the cache it names)

@@ -1,7 +1,8 @@
 # @package _global_
 # CPU-sized AdvSeg-Net: 128 x 128 frames, U-Net/resnet18, Dice + CL, then + Adv. Half the sweeps
 # are composites (simulated needles on real needle-free tissue from the vendored background
-# library) with the paper's augmentation: the best of the recipes in benchmarks/domain.md at this
+# library), the simulated half alternates insertion and transverse sweeps (mode=both: the model
+# also finds the short line the robot's transverse search needs), with the paper's augmentation: the best of the recipes in benchmarks/domain.md at this
 # budget (augment=domain underfits in 8 epochs). Random VGG19 features (no weights are
 # downloaded; recorded in meta.json).
 defaults:
@@ -17,7 +18,7 @@ data:
     frames_per_sweep: 16
     image_size: [128, 128]
     seed: 0
-    mode: insertion
+    mode: both
     composite_fraction: 0.5
 generator:
   encoder: resnet18
