@@ -75,8 +75,9 @@ def select(cfg: DictConfig | dict, key: str, default: Any = None) -> Any:
     return node
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+def is_number(v: Any, finite: bool = False) -> bool:
+    """An int or float that is not a bool (and, with ``finite``, neither NaN nor infinite)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and (not finite or math.isfinite(v))
 
 
 def check_number(key: str, value: Any, *, low: float | None = None, high: float | None = None,
@@ -87,7 +88,7 @@ def check_number(key: str, value: Any, *, low: float | None = None, high: float 
     bound = (f" > {low:g}" if low_open else f" >= {low:g}") if low is not None else ""
     kind = "an integer" if integer else "a finite number"
     msg = f"{key}={value!r}: must be {kind}{bound}" + (f" and <= {high:g}" if high is not None else "")
-    if not _is_number(value) or not math.isfinite(float(value)) or (integer and float(value) != int(value)):
+    if not is_number(value, finite=True) or (integer and float(value) != int(value)):
         raise ConfigError(msg)
     if low is not None and (value <= low if low_open else value < low):
         raise ConfigError(msg)
@@ -100,7 +101,7 @@ def check_size(key: str, value: Any, n: int = 2, optional: bool = False) -> None
     if value is None and optional:
         return
     seq = list(value) if isinstance(value, (list, tuple, ListConfig)) else None
-    if seq is None or len(seq) != n or not all(_is_number(v) and float(v) == int(v) and v > 0 for v in seq):
+    if seq is None or len(seq) != n or not all(is_number(v) and float(v) == int(v) and v > 0 for v in seq):
         raise ConfigError(f"{key}={to_plain(value)!r}: must be a list of {n} positive integers, e.g. [256, 256]")
 
 

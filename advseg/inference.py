@@ -31,6 +31,16 @@ class Prediction:
 EXPORT_SUFFIXES = (".json", ".onnx", ".xml", ".pt")
 
 
+def export_sidecar(path: str | Path) -> Path | None:
+    """The ``model.json`` of an export given as its folder, that file or its model file; None for a checkpoint."""
+    path = Path(str(path))
+    if path.is_dir() and (path / "model.json").is_file():
+        return path / "model.json"
+    if path.suffix not in EXPORT_SUFFIXES:
+        return None
+    return path if path.suffix == ".json" else path.parent / "model.json"
+
+
 def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
     """IoU of two boolean masks (1.0 when both are empty)."""
     union = np.logical_or(a, b).sum()
@@ -91,7 +101,7 @@ class Segmenter:
 
     def __init__(self, generator: nn.Module | None, letterbox: Letterbox, normalisation: str = "minmax",
                  threshold: float = 0.5, device: str = "cpu", crop: str = "none",
-                 network: ExportedNetwork | None = None):
+                 network: ExportedNetwork | None = None, phase: str | None = None):
         if crop not in CROP_MODES:
             raise ValueError(f"crop={crop!r}: must be one of {list(CROP_MODES)}")
         if (generator is None) == (network is None):
@@ -101,6 +111,7 @@ class Segmenter:
         self.letterbox, self.normalisation, self.threshold = letterbox, normalisation, float(threshold)
         self.crop = crop
         self.device = torch.device(device)
+        self.phase = phase  # the training phase that wrote the weights (supervised | adversarial), when recorded
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
@@ -116,18 +127,16 @@ class Segmenter:
         size = pre.get("image_size")
         lb = Letterbox(tuple(size) if size else None, int(pre.get("multiple", 32)))
         thr = threshold if threshold is not None else (hp.get("val") or {}).get("threshold", 0.5)
-        return cls(generator, lb, pre.get("normalisation", "minmax"), thr, device, crop or pre.get("crop") or "none")
+        return cls(generator, lb, pre.get("normalisation", "minmax"), thr, device, crop or pre.get("crop") or "none",
+                   phase=ckpt.get("advseg_phase"))
 
     @classmethod
     def from_model(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
                    crop: str | None = None, threads: int | None = None) -> "Segmenter":
         """A checkpoint (``.ckpt``) or an export: its folder, its ``model.json`` or the model file next to it."""
-        path = Path(str(path))
-        if path.is_dir() and (path / "model.json").is_file():
-            path = path / "model.json"
-        if path.suffix not in EXPORT_SUFFIXES:  # a checkpoint, or something the checkpoint loader names
+        sidecar = export_sidecar(path)
+        if sidecar is None:  # a checkpoint, or something the checkpoint loader names
             return cls.from_checkpoint(path, device, threshold, crop)
-        sidecar = path if path.suffix == ".json" else path.parent / "model.json"
         if not sidecar.is_file():
             raise CheckpointError(f"model={path}: no model.json beside it (export with scripts/export.py)")
         try:
@@ -145,7 +154,7 @@ class Segmenter:
                                   f"input_shape {list(want)}")
         thr = threshold if threshold is not None else float(spec.get("threshold", 0.5))
         return cls(None, Letterbox(tuple(size), multiple), spec.get("normalisation", "minmax"), thr, device,
-                   crop or spec.get("crop") or "none", network=net)
+                   crop or spec.get("crop") or "none", network=net, phase=spec.get("checkpoint_phase"))
 
     def _sync(self) -> None:
         if self.device.type == "cuda":

@@ -31,3 +31,11 @@ def write_json(path: str | Path, obj: Any, indent: int = 2) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(dumps(obj, indent=indent))
     tmp.replace(path)
+
+
+def read_json_or_none(path: str | Path) -> Any:
+    """The parsed file, or None when it is missing, unreadable or not JSON (state files a crash may cut short)."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None

@@ -1,4 +1,4 @@
-# python scripts/reposition.py [ckpt_path=CKPT | model=EXPORT] [noise.tracking_mm=0.2] [grid.trials=5] ...
+# python scripts/reposition.py [ckpt_path=CKPT | model=EXPORT | segmentation=ground_truth] [noise.tracking_mm=0.2] [grid.trials=5] ...
 defaults:
   - _self_
   - paths: default
@@ -10,8 +10,10 @@ defaults:
 
 task_name: reposition
 seed: 0
-ckpt_path: null       # segment the transverse frames with a model instead of ground-truth masks + noise
+segmentation: network # network: a model segments the transverse frames (the paper's way); ground_truth: masks + noise
+ckpt_path: null       # the model: a checkpoint; with neither this nor model=, make demo's best checkpoint (demo_ckpt)
 model: null           # or an export (scripts/export.py: EXPORT/model.json)
+demo_ckpt: ${paths.root_dir}/outputs/quickstart/checkpoints/best.ckpt
 compare_ground_truth: true   # with a model: also ground-truth masks + noise on the same trials, side by side
 figures: true         # figures/trial_theta<T>_dp<P>.png: a 3-D view of the first trial of each cell
 device: cpu

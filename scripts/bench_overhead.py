@@ -64,6 +64,7 @@ def bare(args) -> None:
     )
     from advseg.metrics.pixel import MaskStats
     from advseg.models import Discriminator, build_generator
+    from advseg.training.optim import build_scheduler
     from advseg.training.run import DATAMODULE_KEYS, ensure_data
 
     out = Path(args.bare_out)
@@ -85,11 +86,11 @@ def bare(args) -> None:
     opts = {k: instantiate({**o[k], "params": list((disc if k == "discriminator" else gen).parameters())})
             for k in ("supervised", "generator", "discriminator")}
     sch = to_dict(cfg.scheduler)
-    scheds = {k: torch.optim.lr_scheduler.StepLR(opts[k], step_size=int(sch[k]["step_size"]), gamma=float(sch[k]["gamma"]))
-              for k in opts if sch.get(k)}  # phase 1: constant (scheduler.supervised: null)
+    n_sup, n_adv = int(cfg.phases.supervised_epochs), int(cfg.phases.adversarial_epochs)
+    scheds = {k: build_scheduler(sch.get(k), opts[k], n_sup if k == "supervised" else n_adv, len(train_dl), f"scheduler.{k}")
+              for k in opts}  # the trainer's own schedules (phase 1 constant: scheduler.supervised is null)
     stats = MaskStats(0.5)
     out.mkdir(parents=True, exist_ok=True)
-    n_sup, n_adv = int(cfg.phases.supervised_epochs), int(cfg.phases.adversarial_epochs)
     for epoch in range(n_sup + n_adv):
         train_dl.sampler.set_epoch(epoch)
         gen.train(), disc.train()
@@ -111,8 +112,7 @@ def bare(args) -> None:
             d_loss.backward()
             opts["discriminator"].step()
         for k in (("supervised",) if epoch < n_sup else ("generator", "discriminator")):
-            if k in scheds:
-                scheds[k].step()
+            scheds[k].step()  # once per epoch of its phase: step schedules (the quickstart's) are per epoch
         gen.eval()
         stats.reset()
         with torch.no_grad():

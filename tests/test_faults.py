@@ -56,6 +56,20 @@ def test_mistyped_data_folder_is_not_simulated(tmp_path):
     assert not typo.exists()
 
 
+def test_reposition_without_a_model_names_the_demo_checkpoint_and_writes_nothing(tmp_path):
+    """The robot loop segments with a network by default; with no model anywhere it says which, and how to get one."""
+    missing = tmp_path / "nowhere" / "best.ckpt"
+    out = tmp_path / "rep"
+    proc = run("reposition", f"demo_ckpt={missing}", f"paths.output_dir={out}")
+    assert_one_line(proc, f"demo_ckpt={missing}", "make demo", "segmentation=ground_truth")
+    assert not out.exists()
+    proc = run("reposition", "segmentation=ground_truth", f"ckpt_path={missing}", f"paths.output_dir={out}")
+    assert_one_line(proc, "segmentation=ground_truth", f"ckpt_path={missing}")
+    proc = run("reposition", "segmentation=gt", f"paths.output_dir={out}")
+    assert_one_line(proc, "segmentation='gt'")
+    assert not out.exists()
+
+
 def test_folder_without_dataset_json_says_how_to_write_one(tmp_path):
     root = tmp_path / "mine"
     (root / "images").mkdir(parents=True)

@@ -104,6 +104,9 @@ def test_eq6_offset_is_not_minus_the_shift():
     assert e_p < 1e-9 and e_th < 1e-9
 
 
+GT = ["segmentation=ground_truth"]  # ground-truth masks + noise: the network path is tested in test_export.py
+
+
 def test_noise_free_simulated_trial_repositions_exactly():
     sim = SimConfig()
     r = Renderer(sim, 512, 512)
@@ -118,8 +121,8 @@ def test_noise_free_simulated_trial_repositions_exactly():
 
 def test_reposition_cli_table_and_reproducibility(tmp_path):
     over = ["grid.theta_deg=[5,15]", "grid.dp_mm=[0,6]", "grid.trials=2", "sensitivity.scales=[0,1]"]
-    a = compose_cfg("reposition", over + [f"paths.output_dir={tmp_path / 'a'}"])
-    b = compose_cfg("reposition", over + [f"paths.output_dir={tmp_path / 'b'}"])
+    a = compose_cfg("reposition", GT + over + [f"paths.output_dir={tmp_path / 'a'}"])
+    b = compose_cfg("reposition", GT + over + [f"paths.output_dir={tmp_path / 'b'}"])
     from advseg.cli.reposition import run_reposition
 
     ra, rb = run_reposition(a), run_reposition(b)
@@ -143,14 +146,14 @@ def test_failures_are_named_per_cell_and_each_cell_has_a_3d_figure(tmp_path):
     out = tmp_path / "few"
     over = ["grid.theta_deg=[5]", "grid.dp_mm=[0,3]", "grid.trials=2", "sensitivity.enabled=false",
             "search.range_mm=1.0", f"paths.output_dir={out}"]  # 3 transverse frames: fewer than the 5 points a fit needs
-    s = run_reposition(compose_cfg("reposition", over))
+    s = run_reposition(compose_cfg("reposition", GT + over))
     assert s["n_success"] == 0 and s["failures"] == {"too_few_points": 4}
     assert all(c["failures"] == {"too_few_points": 2} for c in s["cells"].values())
     assert "Failures: too_few_points 4" in (out / "table2.md").read_text()
     rows = list(csv.DictReader((out / "trials.csv").open()))
     assert {r["failure"] for r in rows} == {"too_few_points"} and all("at least 5 needed" in r["reason"] for r in rows)
     assert sorted(p.name for p in (out / "figures").iterdir()) == ["trial_theta5_dp0.png", "trial_theta5_dp3.png"]
-    ok = run_reposition(compose_cfg("reposition", ["grid.theta_deg=[10]", "grid.dp_mm=[3]", "grid.trials=1",
+    ok = run_reposition(compose_cfg("reposition", GT + ["grid.theta_deg=[10]", "grid.dp_mm=[3]", "grid.trials=1",
                                                    "sensitivity.enabled=false", f"paths.output_dir={tmp_path / 'ok'}"]))
     assert ok["n_success"] == 1 and ok["failures"] == {}
     assert (tmp_path / "ok" / "figures" / "trial_theta10_dp3.png").stat().st_size > 10000
@@ -184,7 +187,7 @@ def test_bending_and_compression_bias_the_repositioning(tmp_path):
     off = [f"noise.{k}=0" for k in ("tracking_mm", "tracking_deg", "calibration_mm", "calibration_deg", "latency_ms",
                                      "segmentation_jitter_mm", "outlier_rate", "dropout_rate", "deformation_per_mm")]
     grid = ["grid.theta_deg=[10]", "grid.dp_mm=[3]", "grid.trials=3", "figures=false", "sensitivity.scales=[0,1,3]"]
-    s = run_reposition(compose_cfg("reposition", grid + off + [f"paths.output_dir={tmp_path}"]))
+    s = run_reposition(compose_cfg("reposition", GT + grid + off + [f"paths.output_dir={tmp_path}"]))
     bend = s["sensitivity"]["bending"]
     e = [bend[k]["e_theta_deg"]["mean"] for k in ("x0", "x1", "x3")]
     assert e[0] < 0.1 < e[1] < e[2]  # no bending: exact; 1 mm and 3 mm of tip deflection: growing angle errors
@@ -203,7 +206,7 @@ def test_calibration_picks_the_closest_qualifying_level_set(tmp_path):
             "calibrate.enabled=true", "calibrate.deformation_per_mm=[0.03,0.3]", "calibrate.drag_rotation_per_deg=[0,0.2]",
             "calibrate.calibration_scale=[1]", "calibrate.bend_mm=[0]", "calibrate.min_spearman=-1",
             f"paths.output_dir={tmp_path}"]
-    run_reposition(compose_cfg("reposition", over))
+    run_reposition(compose_cfg("reposition", GT + over))
     report = json.loads((tmp_path / "calibrated" / "calibration.json").read_text())
     assert report["n_level_sets"] == 4 and report["n_qualifying"] == 4
     best = report["best"]

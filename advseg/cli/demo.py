@@ -10,7 +10,7 @@ from omegaconf import DictConfig
 from ..config import compose_config, select, to_dict
 from ..evaluation import evaluate
 from ..sim import SimConfig, simulate_spec
-from ..training.run import train
+from ..training.run import simulation_mismatch, train
 
 
 def _fmt(summary: dict, key: str, unit: str = "") -> str:
@@ -32,11 +32,14 @@ def demo(cfg: DictConfig) -> dict:
     frac = float(spec.get("composite_fraction", 0.0))
     root = Path(cfg.paths.data_dir) / (f"sim-heldout-{spec['mode']}-{held['n_sweeps']}x{held['frames_per_sweep']}-"
                                        f"{size[0]}x{size[1]}-composite{frac}-seed{held['seed']}")
+    # Composites here use the library's held-out backgrounds: real frames training never saw.
+    sim = SimConfig.from_dict(to_dict(cfg.sim))
+    sim.background.split = "held_out"
+    held_spec = {**spec, **held, "image_size": size}
     if not (root / "dataset.json").exists():
-        # Composites here use the library's held-out backgrounds: real frames training never saw.
-        sim = SimConfig.from_dict(to_dict(cfg.sim))
-        sim.background.split = "held_out"
-        simulate_spec(root, sim, {**spec, **held, "image_size": size})
+        simulate_spec(root, sim, held_spec)
+    elif stale := simulation_mismatch(root, held_spec, sim.to_dict()):
+        raise ValueError(f"{root}: held-out sweeps simulated with other settings ({stale}); delete the folder")
     best = out / "checkpoints" / "best.ckpt"
     ev_dir = out / "eval_heldout"
     summary = evaluate(compose_config("eval", [f"ckpt_path={best}", f"data.root={root}", f"paths.output_dir={ev_dir}",

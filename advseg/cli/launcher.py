@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from ..jsonio import write_json
+from ..jsonio import read_json_or_none, write_json
 
 LAUNCHERS = ("local", "submitit_local", "slurm")
 LAUNCH_FILE, JOB_FILE = "launch.json", "job.json"
@@ -79,15 +79,6 @@ def global_rank() -> int:
     return 0
 
 
-def _read(path: Path) -> dict[str, Any] | None:
-    import json
-
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-
-
 def job_entry(fn: Callable[..., Any], args: tuple, record: str) -> Any:
     """What a submitted job runs: ``fn(*args)``, with its state in ``job.json`` (written by rank 0)."""
     from .entry import register_schemas
@@ -120,7 +111,7 @@ def _pid_alive(pid: Any) -> bool:
 
 def is_alive(record: Path) -> bool:
     """Whether the job recorded in the folder is still queued or running (here or on SLURM)."""
-    job, launch = _read(Path(record) / JOB_FILE), _read(Path(record) / LAUNCH_FILE)
+    job, launch = read_json_or_none(Path(record) / JOB_FILE), read_json_or_none(Path(record) / LAUNCH_FILE)
     if launch is None or (job is not None and job.get("state") in ("done", "failed")):
         return False
     if launch.get("cluster") == "slurm":

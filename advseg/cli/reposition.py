@@ -155,6 +155,35 @@ def _write_rows(rows: list[dict], summary: dict, out: Path, suffix: str = "") ->
                         *[c["failures"].get(k, 0) for k in FAILURES]])
 
 
+SEGMENTATION = ("network", "ground_truth")
+GROUND_TRUTH_IMAGE_SIZE = (256, 256)  # trial.image_size=null with ground-truth masks
+
+
+def segmentation_source(cfg: DictConfig) -> str | None:
+    """The model that segments the transverse frames (``segmentation=network``), or None for ground truth.
+
+    ``model=`` or ``ckpt_path=`` when given, else make demo's best checkpoint (``demo_ckpt``).
+    """
+    mode = cfg.get("segmentation", "network")
+    if mode not in SEGMENTATION:
+        raise ValueError(f"segmentation={mode!r}: must be one of {list(SEGMENTATION)}")
+    if cfg.get("ckpt_path") and cfg.get("model"):
+        raise ValueError("give one of ckpt_path=RUN/checkpoints/best.ckpt or model=EXPORT/model.json, not both")
+    given = cfg.get("model") or cfg.get("ckpt_path")
+    if mode == "ground_truth":
+        if given:
+            raise ValueError(f"segmentation=ground_truth does not use a model; drop {'model' if cfg.get('model') else 'ckpt_path'}="
+                             f"{given} or use segmentation=network")
+        return None
+    if given:
+        return str(given)
+    demo = Path(str(cfg.demo_ckpt))
+    if not demo.exists():
+        raise FileNotFoundError(f"demo_ckpt={demo}: no model to segment the transverse frames; run `make demo`, give "
+                                "ckpt_path=CKPT or model=EXPORT, or segmentation=ground_truth (masks + noise)")
+    return str(demo)
+
+
 def run_reposition(cfg: DictConfig) -> dict:
     """Table II: with a model (``ckpt_path=`` or ``model=``) segmenting the transverse frames, side by side
     with ground-truth masks + noise on the same trials (``compare_ground_truth``); else the latter alone."""
@@ -163,15 +192,18 @@ def run_reposition(cfg: DictConfig) -> dict:
     trial = TrialConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in to_dict(cfg.trial).items()})
     search = SearchConfig(**to_dict(cfg.search))
     noise = NoiseConfig(**to_dict(cfg.noise))
-    renderer = Renderer(sim, *trial.image_size)
-    segment = None
-    if cfg.get("ckpt_path") and cfg.get("model"):
-        raise ValueError("give one of ckpt_path=RUN/checkpoints/best.ckpt or model=EXPORT/model.json, not both")
-    if cfg.get("ckpt_path") or cfg.get("model"):
+    source = segmentation_source(cfg)
+    segment, size = None, GROUND_TRUTH_IMAGE_SIZE
+    if source is not None:
         from ..inference import Segmenter
 
-        seg = Segmenter.from_model(cfg.get("model") or cfg.ckpt_path, device=str(cfg.get("device", "cpu")))
+        seg = Segmenter.from_model(source, device=str(cfg.get("device", "cpu")))
         segment = lambda image: seg.predict(image).mask  # noqa: E731
+        size = seg.letterbox.size or size
+    # Frames are rendered at the size the model takes (its training frames were simulated at that size):
+    # a larger render shrunk by the letterbox has finer speckle than anything the model saw.
+    trial = replace(trial, image_size=tuple(trial.image_size or size))
+    renderer = Renderer(sim, *trial.image_size)
     out.mkdir(parents=True, exist_ok=True)
     thetas, dps = list(cfg.grid.theta_deg), list(cfg.grid.dp_mm)
     prepared = _grid(cfg, sim, renderer, trial, search, segment)
@@ -179,7 +211,7 @@ def run_reposition(cfg: DictConfig) -> dict:
     rows = [evaluate_trial(d, noise, search, trial, renderer, noise_seed=d.seed + 1, details=x)
             for d, x in zip(prepared, details)]
     summary = summarise_trials(rows)
-    source = str(cfg.get("model") or cfg.get("ckpt_path")) if segment else "ground-truth masks + noise"
+    source = str(source) if segment else "ground-truth masks + noise"
     summary["config"] = {"noise": asdict(noise), "search": asdict(search), "trial": asdict(trial), "seed": int(cfg.seed),
                          "segmentation": source}
     _write_rows(rows, summary, out)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..jsonio import write_json
 from .format import IMAGE_DIR, list_stems, read_manifest
 
 SPLIT_NAMES = ("train", "val", "test")
@@ -70,9 +71,7 @@ def make_splits(
 def save_splits(splits: dict[str, list[str]], path: str | Path, meta: dict | None = None) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"meta": meta or {}, **splits}, indent=1))
-    tmp.replace(path)
+    write_json(path, {"meta": meta or {}, **splits}, indent=1)
 
 
 def load_splits(path: str | Path) -> dict[str, list[str]]:

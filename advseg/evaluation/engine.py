@@ -13,7 +13,6 @@ import numpy as np
 import yaml
 from omegaconf import DictConfig
 
-from ..checkpoint import load_checkpoint
 from ..config import to_dict
 from ..data.check import check_dataset
 from ..data.format import (
@@ -41,28 +40,20 @@ def frame_spacing(record: dict, default: tuple[float, float]) -> tuple[float, fl
 
 def training_root(model: str | Path) -> Path | None:
     """The data folder the model was trained on: its run's ``config.yaml`` (checkpoint) or ``model.json`` (export)."""
-    path = Path(str(model))
-    sidecar = path / "model.json" if path.is_dir() else (path if path.suffix == ".json" else path.parent / "model.json")
-    if path.suffix != ".ckpt" and sidecar.is_file():
+    from ..inference import export_sidecar
+
+    sidecar = export_sidecar(model)
+    if sidecar is not None:
         try:
-            root = json.loads(sidecar.read_text()).get("training_data_root")
+            root = json.loads(sidecar.read_text()).get("training_data_root") if sidecar.is_file() else None
         except (json.JSONDecodeError, AttributeError):
             return None
         return Path(root).resolve() if root else None
-    cfg = path.resolve().parent.parent / "config.yaml"
+    cfg = Path(str(model)).resolve().parent.parent / "config.yaml"
     if not cfg.is_file():
         return None
     root = (yaml.safe_load(cfg.read_text()) or {}).get("data", {}).get("root")
     return Path(str(root)).resolve() if root else None
-
-
-def checkpoint_phase(model: str | Path) -> str | None:
-    """The training phase that wrote the scored model (``supervised`` or ``adversarial``)."""
-    path = Path(str(model))
-    sidecar = path / "model.json" if path.is_dir() else (path if path.suffix == ".json" else path.parent / "model.json")
-    if path.suffix != ".ckpt" and sidecar.is_file():
-        return json.loads(sidecar.read_text()).get("checkpoint_phase")
-    return load_checkpoint(path).get("advseg_phase")
 
 
 def refuse_training_frames(model: str | Path, root: Path, split: str, allowed: bool) -> None:
@@ -185,7 +176,7 @@ def evaluate(cfg: DictConfig) -> dict:
     if modes:  # simulated folders: insertion, transverse and composite frames scored apart as well
         summary["by_mode"] = {m: summarise([r for r in rows if r.get("mode") == m]) for m in modes}
     summary["source"] = {"ckpt_path": str(ckpt) if ckpt else None, "predictions_dir": str(pred_dir) if pred_dir else None,
-                         "checkpoint_phase": checkpoint_phase(ckpt) if ckpt else None,
+                         "checkpoint_phase": segmenter.phase if segmenter else None,
                          "data_root": str(root), "split": data.get("split", "all"),
                          "pixel_spacing_mm": list(rep.info.pixel_spacing_mm),
                          "needle": to_dict(cfg.needle), "continuity_threshold": t_con}

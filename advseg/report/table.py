@@ -25,6 +25,8 @@ import numpy as np
 import yaml
 from scipy.stats import wilcoxon
 
+from ..stats import finite
+
 # (key in metrics.json, column title, LaTeX title, higher is better, format)
 COLUMNS = [
     ("recall", "Recall", "Recall", True, "{:.2f}"),
@@ -72,20 +74,16 @@ class Row:
     def runs(self) -> list[Path]:
         return [r.path for r in self.results]
 
-    def _finite(self, values) -> np.ndarray:
-        a = np.array(list(values), dtype=float)
-        return a[np.isfinite(a)]
-
     def mean(self, key: str) -> float:
-        v = self._finite(r.means.get(key, math.nan) for r in self.results)
+        v = finite(r.means.get(key, math.nan) for r in self.results)
         return float(v.mean()) if v.size else math.nan
 
     def frame_std(self, key: str) -> float:
-        v = self._finite(r.frame_std.get(key, math.nan) for r in self.results)
+        v = finite(r.frame_std.get(key, math.nan) for r in self.results)
         return float(v.mean()) if v.size else math.nan
 
     def seed_std(self, key: str) -> float:
-        v = self._finite(r.means.get(key, math.nan) for r in self.results)
+        v = finite(r.means.get(key, math.nan) for r in self.results)
         return float(v.std(ddof=1)) if v.size > 1 else math.nan
 
     def sweep_means(self, key: str = TEST_METRIC) -> dict[str, float]:

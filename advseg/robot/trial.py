@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Optional
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -85,7 +86,7 @@ class SearchConfig:
 class TrialConfig:
     """Trial layout (the structured config ``trial=default``)."""
 
-    image_size: tuple[int, int] = (256, 256)
+    image_size: Optional[tuple[int, int]] = None  # rendered frames; None: the model's input size (256 x 256 without one)
     insertion_angle_deg: tuple[float, float] = (15.0, 40.0)
     monitor_frames: int = 8  # in-plane frames fed to the monitor before the misalignment
     success_fraction: float = 0.3  # visible again: at least this share of the in-plane visible length

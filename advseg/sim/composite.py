@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from ..geometry import fit_line
-from ..transforms import misaligned_pose
+from ..transforms import compose, misaligned_pose, rot_z, translation
 from .backgrounds import Background
 from .config import SimConfig, draw
 from .render import Frame, Renderer
@@ -102,6 +102,13 @@ def composite_frame(bg: Background, cfg: SimConfig, rng: np.random.Generator, sh
     if out_of_plane:
         pose = misaligned_pose(rng.choice([-1.0, 1.0]) * draw(rng, bc.out_of_plane_deg),
                                rng.choice([-1.0, 1.0]) * draw(rng, bc.out_of_plane_mm))
+    # Drawn only when enabled, so the default (0) leaves every other frame's random stream as it was.
+    transverse = (needle is not None and not out_of_plane and bc.transverse_fraction > 0
+                  and rng.uniform() < bc.transverse_fraction)
+    if transverse:  # the probe turned about its centre line, placed over the inserted part of the shaft
+        lo, hi = sorted([float(needle.entry[0]), float(needle.tip[0])])
+        lo, hi = max(lo, -width / 2), min(hi, width / 2)
+        pose = compose(translation(x=float(rng.uniform(lo, max(hi, lo)))), rot_z(draw(rng, fcfg.transverse.angle_deg)))
 
     coherent, shadow, mask, record = renderer.needle_layers(needle, pose, imaging)
     gain = 10.0 ** (draw(rng, bc.needle_gain_db) / 20.0)
@@ -123,7 +130,7 @@ def composite_frame(bg: Background, cfg: SimConfig, rng: np.random.Generator, sh
     record.update(kind="composite", background=bg.key, pixel_spacing_row_mm=float(sz), pixel_spacing_col_mm=float(sx),
                   assumed_dynamic_range_db=float(dr), field_crop=_box(bg.crop.top, bg.crop.left, bg.crop.height,
                                                                        bg.crop.width),
-                  field_window=_box(top, left, h, w), out_of_plane=bool(out_of_plane),
+                  field_window=_box(top, left, h, w), out_of_plane=bool(out_of_plane), transverse=bool(transverse),
                   hard_negative_px=int(hard.sum()) if hard is not None else 0,
                   beam_width_focus_mm=imaging["beam_width_focus_mm"])
     return Frame(image, mask, record)

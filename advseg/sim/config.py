@@ -7,13 +7,12 @@ config ``sim=default``, so ``sim.<effect>.<field>=...`` overrides are checked ag
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from ..config import ConfigError, config_node
+from ..config import ConfigError, config_node, is_number
 
 Range = Any  # a scalar or ``[lo, hi]`` (OmegaConf types cannot express the union; checked in from_dict)
 
@@ -194,6 +193,9 @@ class BackgroundConfig:
     out_of_plane_mm: Range = field(default_factory=lambda: [0.0, 1.5])
     no_needle_fraction: float = 0.15  # frames that are the real background only (label 0 everywhere)
     hard_negative_fraction: float = 0.3  # with a hard-negative mask: needle laid near and parallel to it
+    # of the needle frames not already out of plane: the probe turned across the needle (transverse.angle_deg),
+    # the short line of its cross-section on real tissue (what the robot's transverse search sees)
+    transverse_fraction: float = 0.0
 
 
 @config_node("sim")
@@ -242,10 +244,6 @@ def _from_dict(cls, d: dict[str, Any], where: str):
     return cls(**kwargs)
 
 
-def _is_num(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def _check_like(key: str, value: Any, default: Any) -> None:
     """A numeric setting stays numeric: a finite scalar or a ``[lo, hi]`` range with lo <= hi."""
     if isinstance(default, str) or default is None:
@@ -256,9 +254,9 @@ def _check_like(key: str, value: Any, default: Any) -> None:
         if not (isinstance(value, list) and value and all(isinstance(v, str) for v in value)):
             raise ConfigError(f"{key}={value!r}: must be a non-empty list of names")
         return
-    if _is_num(value):
+    if is_number(value, finite=True):
         return
-    if (isinstance(value, list) and len(value) == 2 and all(_is_num(v) for v in value) and value[0] <= value[1]):
+    if (isinstance(value, list) and len(value) == 2 and all(is_number(v, finite=True) for v in value) and value[0] <= value[1]):
         return
     raise ConfigError(f"{key}={value!r}: must be a finite number or a range [lo, hi] with lo <= hi")
 

@@ -8,12 +8,18 @@ from typing import Any
 from ..config import select
 
 
+def last_checkpoint(run_dir: str | Path | None) -> Path | None:
+    """The run's ``checkpoints/last.ckpt`` (written at the end of each finished epoch), when there is one."""
+    last = Path(str(run_dir)) / "checkpoints" / "last.ckpt" if run_dir else None
+    return last if last is not None and last.is_file() else None
+
+
 def interrupted_message(cfg: Any) -> str:
     out = select(cfg, "paths.output_dir")
     if not out:
         return "interrupted"
-    last = Path(str(out)) / "checkpoints" / "last.ckpt"
-    if last.is_file():
+    last = last_checkpoint(out)
+    if last is not None:
         return (f"interrupted; the last checkpoint is {last} (end of the last finished epoch); resume with: "
                 f"python scripts/train.py paths.output_dir={out} ckpt_path={last}")
     return f"interrupted; no checkpoint was written yet in {out}"

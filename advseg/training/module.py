@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import random
-from pathlib import Path
 from typing import Any
 
 import lightning.pytorch as pl
@@ -28,6 +27,7 @@ from ..checkpoint import load_checkpoint, load_state_into
 from ..losses import SegmentationLoss, discriminator_loss, generator_adversarial_loss
 from ..metrics.pixel import MaskStats
 from ..models import Discriminator, build_generator
+from .interrupt import last_checkpoint
 from .optim import (
     PHASE_OPTIMIZERS,
     build_optimizer,
@@ -143,9 +143,8 @@ class AdvSegModule(pl.LightningModule):
                     f"global step {self.global_step}; {self._checkpoint_note()}")
 
     def _checkpoint_note(self) -> str:
-        root = getattr(self.trainer, "default_root_dir", None)
-        last = Path(root) / "checkpoints" / "last.ckpt" if root else None
-        if last is not None and last.is_file():
+        last = last_checkpoint(getattr(self.trainer, "default_root_dir", None))
+        if last is not None:
             return f"the last checkpoint ({last}, end of an earlier epoch) was saved before it"
         return "no checkpoint was saved yet"
 

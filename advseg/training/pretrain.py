@@ -31,14 +31,16 @@ from ..models import build_generator
 log = logging.getLogger(__name__)
 
 
-def unlabelled_frames(root: Path) -> list[Path]:
-    """PNG frames of ``root/images/`` (a dataset folder) or ``root/`` itself; unreadable ones named."""
+def load_unlabelled(root: Path, letterbox: Letterbox, crop: str) -> list[np.ndarray]:
+    """The PNG frames of ``root/images/`` (a dataset folder) or ``root/``, each decoded once, checked (the
+    unreadable and colour ones are named together) and prepared as the network sees them: cropped to
+    the imaging field (``crop=auto``), min-max normalised, letterboxed."""
     if not root.is_dir():
         raise FileNotFoundError(f"data.root={root}: no such folder")
     folder, files = frame_folder(root)
     if not files:
         raise DatasetError(folder, [f"{folder}: no PNG frames"], what="pretraining folder")
-    problems = []
+    problems, frames = [], []
     for p in files:
         try:
             img = read_png(p)
@@ -47,35 +49,30 @@ def unlabelled_frames(root: Path) -> list[Path]:
             continue
         if is_colour(img):
             problems.append(f"{p}: colour image; B-mode frames are grayscale")
+            continue
+        img = img if img.ndim == 2 else img[..., 0]
+        if crop == "auto":
+            img = find_imaging_region(img).crop(img)
+        x = normalise(img, "minmax")
+        lp = letterbox.params(x.shape)
+        frames.append(letterbox.pad(letterbox.resize(x, lp), lp).astype(np.float32))
     if problems:
         raise DatasetError(folder, problems, what="pretraining folder")
-    return files
+    return frames
 
 
 class MaskedFrames(Dataset):
-    """Frames (cropped to the imaging field, letterboxed) and a random patch mask per item and epoch."""
+    """Prepared frames (:func:`load_unlabelled`) and a random patch mask per item and epoch."""
 
-    def __init__(self, files: list[Path], letterbox: Letterbox, crop: str, patch: int, ratio: float, seed: int):
-        self.files, self.letterbox, self.patch, self.ratio, self.seed = files, letterbox, patch, ratio, seed
-        self.crop, self.epoch = crop, 0
-        self.cache: dict[int, np.ndarray] = {}
+    def __init__(self, frames: list[np.ndarray], patch: int, ratio: float, seed: int):
+        self.frames, self.patch, self.ratio, self.seed = frames, patch, ratio, seed
+        self.epoch = 0
 
     def __len__(self) -> int:
-        return len(self.files)
-
-    def _frame(self, i: int) -> np.ndarray:
-        if i not in self.cache:
-            img = read_png(self.files[i])
-            img = img if img.ndim == 2 else img[..., 0]
-            if self.crop == "auto":
-                img = find_imaging_region(img).crop(img)
-            x = normalise(img, "minmax")
-            p = self.letterbox.params(x.shape)
-            self.cache[i] = self.letterbox.pad(self.letterbox.resize(x, p), p).astype(np.float32)
-        return self.cache[i]
+        return len(self.frames)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        x = self._frame(i)
+        x = self.frames[i]
         rng = np.random.default_rng([self.seed, self.epoch, i])
         if rng.uniform() < 0.5:
             x = x[:, ::-1]
@@ -126,12 +123,12 @@ def pretrain(cfg: DictConfig) -> Path:
     target = out / "pretrain.ckpt"
     if target.exists() and not cfg.get("overwrite", False):
         raise FileExistsError(f"{target} exists; pass overwrite=true or another paths.output_dir")
-    files = unlabelled_frames(Path(cfg.data.root))
+    frames = load_unlabelled(Path(cfg.data.root), Letterbox(tuple(cfg.data.image_size), int(cfg.data.multiple)),
+                             str(cfg.data.crop))
     pl.seed_everything(int(cfg.seed), workers=True, verbose=False)
     gen = to_dict(cfg.generator)
     module = MaskedPretrain(gen, float(cfg.lr), float(cfg.weight_decay))
-    ds = MaskedFrames(files, Letterbox(tuple(cfg.data.image_size), int(cfg.data.multiple)), str(cfg.data.crop),
-                      int(cfg.mask.patch), float(cfg.mask.ratio), int(cfg.seed))
+    ds = MaskedFrames(frames, int(cfg.mask.patch), float(cfg.mask.ratio), int(cfg.seed))
     loader = DataLoader(ds, batch_size=int(cfg.data.batch_size), shuffle=True, drop_last=len(ds) > int(cfg.data.batch_size),
                         generator=torch.Generator().manual_seed(int(cfg.seed)))
     trainer = pl.Trainer(max_epochs=int(cfg.epochs), logger=False, enable_checkpointing=False,
@@ -140,13 +137,13 @@ def pretrain(cfg: DictConfig) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     state = {f"generator.{k}": v.detach().cpu() for k, v in module.generator.state_dict().items()}
     tmp = target.with_suffix(".tmp")
-    torch.save({"state_dict": state, "advseg_pretrain": {"generator": gen, "frames": len(files),
+    torch.save({"state_dict": state, "advseg_pretrain": {"generator": gen, "frames": len(frames),
                                                           "data_root": str(cfg.data.root)}}, tmp)
     tmp.replace(target)
     loss = trainer.callback_metrics.get("pretrain/loss")
-    write_json(out / "pretrain.json", {"checkpoint": str(target), "frames": len(files), "epochs": int(cfg.epochs),
+    write_json(out / "pretrain.json", {"checkpoint": str(target), "frames": len(frames), "epochs": int(cfg.epochs),
                                        "final_loss": float(loss) if loss is not None else None,
                                        "config": OmegaConf.to_container(cfg, resolve=True)})
-    print(f"pretrained {gen.get('arch')}/{gen.get('encoder')} on {len(files)} frames: {target} "
+    print(f"pretrained {gen.get('arch')}/{gen.get('encoder')} on {len(frames)} frames: {target} "
           f"(final masked L1 {float(loss):.4f}); train from it with generator.init={target}")
     return target

@@ -24,7 +24,7 @@ from ..config import ConfigError, select, to_dict
 from ..data.datamodule import NeedleDataModule
 from ..data.format import require_dataset
 from ..data.splits import save_splits
-from ..jsonio import write_json
+from ..jsonio import read_json_or_none, write_json
 from ..models import check_input_size
 from ..sim import SimConfig, simulate_spec
 from .callbacks import PhaseBest, RunSummary
@@ -42,11 +42,42 @@ PROTECTED = ("generator", "discriminator", "loss", "phases", "sim", "augment", "
 RUN_MARKERS = ("metrics.json", "checkpoints/last.ckpt")
 
 
+def _first_difference(a: Any, b: Any, key: str = "") -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            d = _first_difference(a.get(k), b.get(k), f"{key}.{k}" if key else k)
+            if d:
+                return d
+        return None
+    return None if a == b else f"{key}: {a!r} there, {b!r} asked"
+
+
+def simulation_mismatch(root: Path, spec: dict[str, Any], sim: dict[str, Any]) -> str | None:
+    """How a simulated folder's recorded settings differ from ``data.simulate`` and ``sim`` (None when equal
+    or when the folder was not simulated here)."""
+    info = read_json_or_none(root / "dataset.json") or {}
+    made = info.get("simulator")
+    if not isinstance(made, dict) or "config" not in made:
+        return None
+    asked = {"seed": int(spec["seed"]), "n_sweeps": int(spec["n_sweeps"]), "frames_per_sweep": int(spec["frames_per_sweep"]),
+             "mode": str(spec.get("mode", "insertion")),
+             "composite_fraction": float(spec.get("composite_fraction", 0.0) or 0.0),
+             "image_size": [int(v) for v in spec["image_size"]], "sim": SimConfig.from_dict(sim).to_dict()}
+    there = {**{k: made.get(k) for k in ("seed", "n_sweeps", "frames_per_sweep", "mode", "composite_fraction")},
+             "image_size": info.get("image_size"), "sim": SimConfig.from_dict(made["config"]).to_dict()}
+    return _first_difference(there, asked)
+
+
 def ensure_data(data: dict[str, Any], sim: dict[str, Any]) -> Path:
     """The dataset folder; simulated when missing only if the user chose simulated data (``data=sim``)."""
     root = Path(data["root"])
     spec = data.get("simulate")
     if (root / "dataset.json").exists():
+        if data.get("source") == "sim" and spec:
+            stale = simulation_mismatch(root, spec, sim)
+            if stale:
+                raise ValueError(f"data.root={root}: simulated with other settings ({stale}); delete the folder or "
+                                 "set data.root to another path")
         return root
     if data.get("source", "folder") != "sim" or not spec:
         return require_dataset(root)

@@ -15,7 +15,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from ..config import to_dict
-from ..jsonio import write_json
+from ..jsonio import read_json_or_none, write_json
 from .meta import git_commit
 
 KEY_FILE = "run_key.json"
@@ -52,11 +52,7 @@ def run_key(cfg: DictConfig | dict[str, Any], code: str | None = None) -> dict[s
 
 
 def read_key(run: Path) -> dict[str, str] | None:
-    path = Path(run) / KEY_FILE
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
+    return read_json_or_none(Path(run) / KEY_FILE)
 
 
 def write_key(run: Path, key: dict[str, str]) -> None:

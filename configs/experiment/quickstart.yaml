@@ -1,10 +1,11 @@
 # @package _global_
 # CPU-sized AdvSeg-Net: 128 x 128 frames, U-Net/resnet18, Dice + CL, then + Adv. Half the sweeps
 # are composites (simulated needles on real needle-free tissue from the vendored background
-# library), the simulated half alternates insertion and transverse sweeps (mode=both: the model
-# also finds the short line the robot's transverse search needs), with the paper's augmentation: the best of the recipes in benchmarks/domain.md at this
-# budget (augment=domain underfits in 8 epochs). Random VGG19 features (no weights are
-# downloaded; recorded in meta.json).
+# library; 30 % of their needle frames seen across the needle), the simulated half alternates
+# insertion and transverse sweeps (mode=both: the model also finds the short line the robot's
+# transverse search needs). The paper's augmentation: the best of the recipes in
+# benchmarks/domain.md at this budget (augment=domain underfits in 8 epochs). Random VGG19
+# features (no weights are downloaded; recorded in meta.json).
 defaults:
   - override /generator: unet
   - override /loss: dice_cl_adv
@@ -14,12 +15,15 @@ data:
   image_size: [128, 128]
   batch_size: 8
   simulate:
-    n_sweeps: 24
+    n_sweeps: 32
     frames_per_sweep: 16
     image_size: [128, 128]
     seed: 0
     mode: both
     composite_fraction: 0.5
+sim:
+  background:
+    transverse_fraction: 0.3   # composites seen across the needle too: its short line on real tissue
 generator:
   encoder: resnet18
 loss:
