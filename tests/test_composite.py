@@ -125,6 +125,25 @@ def test_both_modes_survive_composites(tmp_path):
     assert sorted(by_sweep.values()) == ["composite"] * 4 + ["insertion"] * 2 + ["transverse"] * 2
 
 
+def test_transverse_composites_show_the_needle_cross_section(tmp_path):
+    """transverse_fraction=1: every needle frame is seen across the shaft, a compact short line on the tissue."""
+    cfg = _in_plane_cfg()
+    cfg.background.transverse_fraction = 1.0
+    rng = np.random.default_rng(4)
+    spans = []
+    for _ in range(12):
+        fr = composite_frame(_background(), cfg, rng, (128, 128))
+        assert fr.record["transverse"] and not fr.record["out_of_plane"]
+        rows, cols = np.nonzero(fr.mask)
+        if rows.size:
+            spans.append((np.ptp(rows) + 1, np.ptp(cols) + 1))
+    assert len(spans) >= 10  # the plane is placed over the inserted shaft: it almost always cuts it
+    # a cross-section: a few pixels wide (the needle's diameter), not an in-plane shaft tens of pixels long
+    assert max(c for _, c in spans) <= 10 and max(r for r, _ in spans) <= 16
+    cfg.background.transverse_fraction = 0.0
+    assert not composite_frame(_background(), cfg, np.random.default_rng(4), (128, 128)).record["transverse"]
+
+
 def _framed(rng, H, W, top, left, h, w, margin):
     img = np.full((H, W), margin, np.uint8)
     img[top:top + h, left:left + w] = _speckle(rng, (h, w))

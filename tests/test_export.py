@@ -88,9 +88,9 @@ def test_reposition_runs_with_an_exported_model_as_with_its_checkpoint(exports, 
     from advseg.cli.reposition import run_reposition
 
     ckpt, paths = exports
-    common = ["grid.theta_deg=[10]", "grid.dp_mm=[3]", "grid.trials=1", "sensitivity.enabled=false",
-              "trial.image_size=[96,96]"]
+    common = ["grid.theta_deg=[10]", "grid.dp_mm=[3]", "grid.trials=1", "sensitivity.enabled=false"]
     a = run_reposition(compose_cfg("reposition", common + [f"ckpt_path={ckpt}", f"paths.output_dir={tmp_path / 'a'}"]))
+    assert a["config"]["trial"]["image_size"] == (64, 64)  # rendered at the size the model was trained on
     b = run_reposition(compose_cfg("reposition", common + [f"model={paths['onnx']}", f"paths.output_dir={tmp_path / 'b'}"]))
     assert a["n_trials"] == b["n_trials"] == 1
     assert a["config"]["segmentation"] == str(ckpt) and b["config"]["segmentation"] == str(paths["onnx"])

@@ -70,6 +70,21 @@ def test_reposition_without_a_model_names_the_demo_checkpoint_and_writes_nothing
     assert not out.exists()
 
 
+def test_a_simulated_folder_made_with_other_settings_is_refused_unchanged(tmp_path):
+    """data=sim re-uses a folder by name; one simulated with other sim.* settings is named, not trained on."""
+    from advseg.sim import SimConfig, simulate_dataset
+
+    root = simulate_dataset(tmp_path / "sim", SimConfig(), n_sweeps=2, frames_per_sweep=2, image_size=(48, 48), seed=0)
+    before = checksums(root)
+    spec = ["data.simulate.n_sweeps=2", "data.simulate.frames_per_sweep=2", "data.simulate.image_size=[48,48]",
+            "data.simulate.seed=0", f"data.root={root}"]
+    proc = run("train", *spec, "sim.speckle.decorrelation=0.5", f"paths.output_dir={tmp_path / 'r'}")
+    assert_one_line(proc, f"data.root={root}", "sim.speckle.decorrelation: 0.15 there, 0.5 asked")
+    proc = run("train", *spec[:3], "data.simulate.seed=3", spec[4], f"paths.output_dir={tmp_path / 'r'}")
+    assert_one_line(proc, "seed: 0 there, 3 asked")
+    assert checksums(root) == before and not (tmp_path / "r").exists()
+
+
 def test_folder_without_dataset_json_says_how_to_write_one(tmp_path):
     root = tmp_path / "mine"
     (root / "images").mkdir(parents=True)

@@ -107,6 +107,33 @@ def test_eq6_offset_is_not_minus_the_shift():
 GT = ["segmentation=ground_truth"]  # ground-truth masks + noise: the network path is tested in test_export.py
 
 
+def test_the_short_line_is_told_from_layers_and_located_to_a_sub_pixel():
+    from advseg.robot.localize import short_line_mask, short_line_point
+
+    sp = (0.4, 0.4)
+    m = np.zeros((80, 80), bool)
+    m[10:13, 5:60] = True  # a fascia seen side-on: 22 mm long
+    m[30:34, 40:70] = True  # a piece of a layer: 12 mm, horizontal
+    m[50:53, 20:27] = True  # 2.8 mm, horizontal: a layer fragment, not the crossing
+    m[60:68, 50:53] = True  # the crossing: 3.2 mm along the depth axis
+    keep = short_line_mask(m, sp, 6.0)
+    assert keep.sum() == 24 and keep[60:68, 50:53].all()
+    assert short_line_point(m, sp, max_length_mm=6.0) == pytest.approx((63.5, 51.0))
+    dot = np.zeros((80, 80), bool)
+    dot[20:23, 30:34] = True  # a shallow crossing: wider than tall, but only 1.6 mm: any orientation
+    assert short_line_mask(dot, sp, 6.0).sum() == 12
+    # With the network's probabilities the centre moves with them inside the part (grown by one pixel).
+    prob = np.where(dot, 0.9, 0.0)
+    prob[20:23, 34] = 0.9  # below the threshold's mask but inside the grown part: pulls the centre right
+    r, c = short_line_point(dot, sp, max_length_mm=6.0, prob=prob)
+    assert r == pytest.approx(21.0) and c == pytest.approx(32.0)
+    assert short_line_point(m & False, sp, max_length_mm=6.0) is None
+    only_layers = m.copy()
+    only_layers[60:68, 50:53] = False
+    only_layers[50:53, 20:27] = False
+    assert short_line_point(only_layers, sp, max_length_mm=6.0) is None and short_line_point(only_layers, sp) is not None
+
+
 def test_noise_free_simulated_trial_repositions_exactly():
     sim = SimConfig()
     r = Renderer(sim, 512, 512)

@@ -198,7 +198,11 @@ def run_reposition(cfg: DictConfig) -> dict:
         from ..inference import Segmenter
 
         seg = Segmenter.from_model(source, device=str(cfg.get("device", "cpu")))
-        segment = lambda image: seg.predict(image).mask  # noqa: E731
+
+        def segment(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            pred = seg.predict(image)
+            return pred.mask, pred.prob
+
         size = seg.letterbox.size or size
     # Frames are rendered at the size the model takes (its training frames were simulated at that size):
     # a larger render shrunk by the letterbox has finer speckle than anything the model saw.

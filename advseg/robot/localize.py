@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from skimage.measure import LineModelND, ransac
 from sklearn.cluster import DBSCAN
@@ -31,16 +32,62 @@ class NeedleNotFound(RuntimeError):
         self.kind = kind
 
 
+SHORT_LINE_MAX_TILT_DEG = 45.0  # from the depth axis: the slice-thickness artifact runs along the beam
+SHORT_LINE_ANY_TILT_MM = 2.5  # parts this short may lie any way: the cross-section of an 18 G shaft, blurred
+
+
+def short_line_mask(mask: np.ndarray, spacing: tuple[float, float], max_length_mm: float | None,
+                    min_area_px: int = 1) -> np.ndarray:
+    """The largest connected part of ``mask`` that looks like the needle's crossing, or an empty mask.
+
+    Across the needle, its crossing is a short line: the shaft inside the beam's thickness, drawn
+    along the depth axis. A part longer than ``max_length_mm`` (its longest extent), or one longer
+    than 2.5 mm that runs more than 45 degrees from the depth axis, is a fascia or other specular
+    layer (or a piece of one) seen side-on. ``None`` keeps the mask.
+    """
+    m = np.ascontiguousarray(mask, dtype=np.uint8)
+    if max_length_mm is None or not m.any():
+        return mask.astype(bool)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    sy, sx = spacing
+    best, best_area = 0, 0
+    for lab in range(1, n):
+        area = int(stats[lab, cv2.CC_STAT_AREA])
+        if area < min_area_px or area <= best_area:
+            continue
+        rows, cols = np.nonzero(labels == lab)
+        pts = np.column_stack([cols * sx, rows * sy])
+        centred = pts - pts.mean(axis=0)
+        axis = np.linalg.svd(centred, full_matrices=False)[2][0] if len(pts) > 1 else np.array([1.0, 0.0])
+        extent = float(np.ptp(centred @ axis)) + max(sx, sy)  # pixel centres to pixel edges
+        tilt = np.degrees(np.arccos(min(abs(float(axis[1])), 1.0)))  # axis = (x, z): 0 along the depth axis
+        if extent <= max_length_mm and (extent <= SHORT_LINE_ANY_TILT_MM or tilt <= SHORT_LINE_MAX_TILT_DEG):
+            best, best_area = lab, area
+    return labels == best if best else np.zeros(mask.shape, bool)
+
+
 def short_line_point(mask: np.ndarray, spacing: tuple[float, float], mode: str = "centre",
-                     cfg: DetectionConfig | None = None) -> tuple[float, float] | None:
+                     cfg: DetectionConfig | None = None, max_length_mm: float | None = None,
+                     prob: np.ndarray | None = None) -> tuple[float, float] | None:
     """The (row, col) pixel that stands for the needle's crossing with the plane, or None.
 
     ``centre`` (the paper's correction) is the midpoint of the fitted short line; ``top`` is its
-    shallowest end (no correction, for comparison).
+    shallowest end (no correction, for comparison). With ``max_length_mm`` only the largest part
+    that short is considered (:func:`short_line_mask`). With a network's probability map
+    ``prob``, ``centre`` is the probability-weighted centroid of that part grown by one pixel: a
+    sub-pixel position, where the thresholded mask alone moves in whole pixels.
     """
-    n = find_needle(mask, spacing, cfg or DetectionConfig(tip_rule="deepest"))
+    cfg = cfg or DetectionConfig(tip_rule="deepest")
+    if max_length_mm is not None:
+        mask = short_line_mask(mask, spacing, max_length_mm, cfg.min_area_px)
+    n = find_needle(mask, spacing, cfg)
     if n is None:
         return None
+    if mode == "centre" and prob is not None:
+        part = cv2.dilate(np.ascontiguousarray(mask, dtype=np.uint8), np.ones((3, 3), np.uint8)) > 0
+        rows, cols = np.nonzero(part)
+        w = prob[rows, cols].astype(np.float64)
+        return float(w @ rows / w.sum()), float(w @ cols / w.sum())
     if mode == "centre":
         return (n.tip[0] + n.tail[0]) / 2, (n.tip[1] + n.tail[1]) / 2
     if mode == "top":

@@ -79,6 +79,7 @@ class SearchConfig:
     ransac_residual_mm: float = 0.6
     ransac_max_trials: int = 1000
     min_points: int = 5
+    short_line_max_mm: Optional[float] = 6.0  # longer segmented parts are layers seen side-on, not the crossing
 
 
 @config_node("trial")
@@ -120,7 +121,10 @@ def visible_length(scene, T_world_probe: np.ndarray, renderer: Renderer) -> floa
 
 def prepare_trial(seed: int, theta_deg: float, dp_mm: float, sim: SimConfig, renderer: Renderer, trial: TrialConfig,
                   search: SearchConfig, segment=None, monitor_cfg: MonitorConfig | None = None) -> TrialData:
-    """Render (masks, or images for ``segment``) for one trial; ``segment(image) -> mask``."""
+    """Render (masks, or images for ``segment``) for one trial.
+
+    ``segment(image)`` returns a mask, or ``(mask, probability)`` for sub-pixel short-line centres.
+    """
     rng = np.random.default_rng(seed)
     cfg = SimConfig.from_dict({**sim.to_dict(), "needle": {**sim.to_dict()["needle"],
                                                           "insertion_angle_deg": list(trial.insertion_angle_deg)}})
@@ -128,10 +132,14 @@ def prepare_trial(seed: int, theta_deg: float, dp_mm: float, sim: SimConfig, ren
     scene.needle.length = scene.needle.max_length
     spacing = renderer.grid.spacing
 
-    def mask_at(T):
+    def seen_at(T) -> tuple[np.ndarray, np.ndarray | None]:
         if segment is None:
-            return renderer.needle_mask(scene, T)[0]
-        return segment(renderer.render(scene, T, rng).image)
+            return renderer.needle_mask(scene, T)[0], None
+        out = segment(renderer.render(scene, T, rng).image)
+        return out if isinstance(out, tuple) else (out, None)
+
+    def mask_at(T) -> np.ndarray:
+        return seen_at(T)[0]
 
     T0 = np.eye(4)
     T_mis = misaligned_pose(theta_deg, dp_mm, T0)
@@ -143,7 +151,8 @@ def prepare_trial(seed: int, theta_deg: float, dp_mm: float, sim: SimConfig, ren
     ys = np.arange(-search.range_mm / 2, search.range_mm / 2 + 1e-9, search.step_mm)
     poses = [compose(T_mis, rot_z(search.turn_deg), translation(y=float(y))) for y in ys]
     nd_cfg = DetectionConfig(tip_rule="deepest", min_area_px=2)
-    detections = [short_line_point(mask_at(T), spacing, search.correction, nd_cfg) for T in poses]
+    detections = [short_line_point(mask, spacing, search.correction, nd_cfg, search.short_line_max_mm, prob)
+                  for mask, prob in map(seen_at, poses)]
     return TrialData(scene, theta_deg, dp_mm, T_mis, poses, detections, visible_length(scene, T0, renderer), flagged, seed)
 
 
