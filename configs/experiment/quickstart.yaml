@@ -15,7 +15,7 @@ data:
   image_size: [128, 128]
   batch_size: 8
   simulate:
-    n_sweeps: 32
+    n_sweeps: 40
     frames_per_sweep: 16
     image_size: [128, 128]
     seed: 0
@@ -32,7 +32,7 @@ loss:
       vgg_weights: null
       layers: [relu2_2]
 phases:
-  supervised_epochs: 8
+  supervised_epochs: 12
   adversarial_epochs: 3
 optim:
   supervised: {lr: 1.0e-3}
