@@ -1,5 +1,6 @@
 """scripts/export.py and Segmenter backends: ONNX Runtime, OpenVINO and TorchScript agree with the checkpoint."""
 
+import csv
 import json
 import os
 import subprocess
@@ -94,12 +95,23 @@ def test_reposition_runs_with_an_exported_model_as_with_its_checkpoint(exports, 
     b = run_reposition(compose_cfg("reposition", common + [f"model={paths['onnx']}", f"paths.output_dir={tmp_path / 'b'}"]))
     assert a["n_trials"] == b["n_trials"] == 1
     assert a["config"]["segmentation"] == str(ckpt) and b["config"]["segmentation"] == str(paths["onnx"])
-    rows_a = (tmp_path / "a" / "trials.csv").read_text().splitlines()
-    rows_b = (tmp_path / "b" / "trials.csv").read_text().splitlines()
-    assert rows_a == rows_b  # the same masks, so the same search, fit and repositioning
+    rows_a = list(csv.DictReader((tmp_path / "a" / "trials.csv").open()))
+    rows_b = list(csv.DictReader((tmp_path / "b" / "trials.csv").open()))
+    # the same masks, so the same search, fit and repositioning; the probability-weighted centres
+    # differ in the last digits only (ONNX Runtime against PyTorch)
+    assert len(rows_a) == len(rows_b) and rows_a[0].keys() == rows_b[0].keys()
+    for ra, rb in zip(rows_a, rows_b):
+        for k in ra:
+            try:
+                assert float(ra[k]) == pytest.approx(float(rb[k]), rel=1e-5, abs=1e-6, nan_ok=True), k
+            except ValueError:
+                assert ra[k] == rb[k], k
     table = (tmp_path / "b" / "table2.md").read_text()
     assert "### Network in the loop" in table and "### Ground-truth masks + noise (same trials)" in table
     assert b["ground_truth"]["n_trials"] == 1 and (tmp_path / "b" / "trials_ground_truth.csv").is_file()
+    # the network's detections against the ground truth's on the same frames: a share, and a distance
+    assert 0.0 <= b["short_lines"]["recall"]["mean"] <= 1.0 and "short_line_recall" in rows_b[0]
+    assert "of the search frames that show the needle" in table
     with pytest.raises(ValueError, match="not both"):
         run_reposition(compose_cfg("reposition", common + [f"ckpt_path={ckpt}", f"model={paths['onnx']}",
                                                          f"paths.output_dir={tmp_path / 'c'}"]))

@@ -134,6 +134,17 @@ def test_the_short_line_is_told_from_layers_and_located_to_a_sub_pixel():
     assert short_line_point(only_layers, sp, max_length_mm=6.0) is None and short_line_point(only_layers, sp) is not None
 
 
+def test_short_line_agreement_counts_found_crossings_and_their_distance():
+    from types import SimpleNamespace
+
+    from advseg.cli.reposition import short_line_agreement
+
+    net = SimpleNamespace(detections=[None, (1.0, 1.0), (2.0, 2.0), (9.0, 9.0)])
+    gt = SimpleNamespace(detections=[(1.0, 1.0), (1.0, 1.0), (2.0, 5.0), None])  # the last frame shows no needle
+    a = short_line_agreement(net, gt, (0.5, 0.5))
+    assert a["short_line_recall"] == pytest.approx(2 / 3) and a["short_line_error_mm"] == pytest.approx(0.75)
+
+
 def test_noise_free_simulated_trial_repositions_exactly():
     sim = SimConfig()
     r = Renderer(sim, 512, 512)

@@ -218,14 +218,22 @@ def run_reposition(cfg: DictConfig) -> dict:
     source = str(source) if segment else "ground-truth masks + noise"
     summary["config"] = {"noise": asdict(noise), "search": asdict(search), "trial": asdict(trial), "seed": int(cfg.seed),
                          "segmentation": source}
-    _write_rows(rows, summary, out)
     text = table2_markdown(summary, thetas, dps, f"Network in the loop ({source})" if segment else None)
     if segment is not None and cfg.get("compare_ground_truth", True):
-        gt_rows = [evaluate_trial(d, noise, search, trial, renderer, noise_seed=d.seed + 1)
-                   for d in _grid(cfg, sim, renderer, trial, search, None)]
+        gt_prepared = _grid(cfg, sim, renderer, trial, search, None)
+        gt_rows = [evaluate_trial(d, noise, search, trial, renderer, noise_seed=d.seed + 1) for d in gt_prepared]
+        for row, net, gt in zip(rows, prepared, gt_prepared):
+            row.update(short_line_agreement(net, gt, renderer.grid.spacing))
+        summary["short_lines"] = {"recall": mean_std(r["short_line_recall"] for r in rows),
+                                  "error_mm": mean_std(r["short_line_error_mm"] for r in rows)}
         summary["ground_truth"] = summarise_trials(gt_rows)
         _write_rows(gt_rows, summary["ground_truth"], out, "_ground_truth")
+        sl = summary["short_lines"]
+        text += (f"\nThe network found the short line in {100 * sl['recall']['mean']:.0f} % of the search frames that show "
+                 f"the needle (mean over trials), {sl['error_mm']['mean']:.2f} mm from the ground truth's centre "
+                 "(median per trial, mean over trials).\n")
         text += "\n" + table2_markdown(summary["ground_truth"], thetas, dps, "Ground-truth masks + noise (same trials)")
+    _write_rows(rows, summary, out)
     (out / "table2.md").write_text(text)
     _plot(rows, out / "errors.png")
     if cfg.get("figures", True):
@@ -244,6 +252,16 @@ def run_reposition(cfg: DictConfig) -> dict:
     write_json(out / "results.json", summary)
     print(text)
     return summary
+
+
+def short_line_agreement(net, gt, spacing: tuple[float, float]) -> dict[str, float]:
+    """How the network's transverse detections compare with the ground truth's on the same frames:
+    the share of the frames with a crossing where it found one, and the median in-plane distance (mm)."""
+    pairs = [(n, g) for n, g in zip(net.detections, gt.detections) if g is not None]
+    found = [(n, g) for n, g in pairs if n is not None]
+    err = [float(np.hypot((n[0] - g[0]) * spacing[0], (n[1] - g[1]) * spacing[1])) for n, g in found]
+    return {"short_line_recall": len(found) / len(pairs) if pairs else float("nan"),
+            "short_line_error_mm": float(np.median(err)) if err else float("nan")}
 
 
 def misalignment_size_mm(theta_deg: float, dp_mm: float, footprint_half_mm: float) -> float:

@@ -74,7 +74,7 @@ class SearchConfig:
     step_mm: float = 0.5
     speed_mm_s: float = 10.0
     correction: str = "centre"  # centre (the paper's slice-thickness correction) | top
-    dbscan_eps_mm: float = 1.5
+    dbscan_eps_mm: float = 3.0  # up to 5 missed frames at 0.5 mm steps (a network's misses) stay one cluster
     dbscan_min_samples: int = 3
     ransac_residual_mm: float = 0.6
     ransac_max_trials: int = 1000
