@@ -15,6 +15,8 @@ common:
   - data.simulate.n_sweeps=16
   - data.simulate.frames_per_sweep=12
   - data.simulate.image_size=[128,128]
+  - data.simulate.mode=insertion          # as committed at 893961e (the paper presets now train on both modes)
+  - data.simulate.composite_fraction=0.0
   - generator.encoder=resnet18
   - generator.encoder_weights=null
   - loss.terms.contextual.vgg_weights=null
