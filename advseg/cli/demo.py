@@ -9,8 +9,8 @@ from omegaconf import DictConfig
 
 from ..config import compose_config, select, to_dict
 from ..evaluation import evaluate
-from ..sim import SimConfig, simulate_spec
-from ..training.run import simulation_mismatch, train
+from ..sim import SimConfig
+from ..training.run import ensure_data, train
 
 
 def _fmt(summary: dict, key: str, unit: str = "") -> str:
@@ -35,11 +35,8 @@ def demo(cfg: DictConfig) -> dict:
     # Composites here use the library's held-out backgrounds: real frames training never saw.
     sim = SimConfig.from_dict(to_dict(cfg.sim))
     sim.background.split = "held_out"
-    held_spec = {**spec, **held, "image_size": size}
-    if not (root / "dataset.json").exists():
-        simulate_spec(root, sim, held_spec)
-    elif stale := simulation_mismatch(root, held_spec, sim.to_dict()):
-        raise ValueError(f"{root}: held-out sweeps simulated with other settings ({stale}); delete the folder")
+    # The training data's rule: simulated when missing, refused when made with other settings.
+    ensure_data({"root": str(root), "source": "sim", "simulate": {**spec, **held, "image_size": size}}, sim.to_dict())
     best = out / "checkpoints" / "best.ckpt"
     ev_dir = out / "eval_heldout"
     summary = evaluate(compose_config("eval", [f"ckpt_path={best}", f"data.root={root}", f"paths.output_dir={ev_dir}",

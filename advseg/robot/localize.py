@@ -55,11 +55,12 @@ def short_line_mask(mask: np.ndarray, spacing: tuple[float, float], max_length_m
         area = int(stats[lab, cv2.CC_STAT_AREA])
         if area < min_area_px or area <= best_area:
             continue
-        rows, cols = np.nonzero(labels == lab)
-        pts = np.column_stack([cols * sx, rows * sy])
-        centred = pts - pts.mean(axis=0)
-        axis = np.linalg.svd(centred, full_matrices=False)[2][0] if len(pts) > 1 else np.array([1.0, 0.0])
-        extent = float(np.ptp(centred @ axis)) + max(sx, sy)  # pixel centres to pixel edges
+        x0, y0 = stats[lab, cv2.CC_STAT_LEFT], stats[lab, cv2.CC_STAT_TOP]
+        bw, bh = stats[lab, cv2.CC_STAT_WIDTH], stats[lab, cv2.CC_STAT_HEIGHT]
+        rows, cols = np.nonzero(labels[y0:y0 + bh, x0:x0 + bw] == lab)  # within its box: this runs per search frame
+        pts = np.column_stack([(cols + x0) * sx, (rows + y0) * sy])
+        centre, axis = fit_line(pts)
+        extent = float(np.ptp((pts - centre) @ axis)) + max(sx, sy)  # pixel centres to pixel edges
         tilt = np.degrees(np.arccos(min(abs(float(axis[1])), 1.0)))  # axis = (x, z): 0 along the depth axis
         if extent <= max_length_mm and (extent <= SHORT_LINE_ANY_TILT_MM or tilt <= SHORT_LINE_MAX_TILT_DEG):
             best, best_area = lab, area
