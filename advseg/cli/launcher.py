@@ -152,7 +152,7 @@ def make_executor(lc: LauncherConfig, folder: Path):
 
 
 def run_tasks(tasks: list[Task], lc: LauncherConfig, folder: Path, log: Callable[[str], None] = print) -> dict:
-    """Run every task; returns ``{"done": [...], "failed": [{"name", "error", "log"}]}``."""
+    """Run every task; returns ``{"done": [...], "failed": [{"name", "error", "log"}]}`` in task order."""
     done: list[str] = []
     failed: list[dict[str, str]] = []
     if lc.name == "local":
@@ -187,4 +187,5 @@ def run_tasks(tasks: list[Task], lc: LauncherConfig, folder: Path, log: Callable
                 log(f"FAILED {name}: {reason[-160:]} (log {job.paths.stderr})")
         if running:
             time.sleep(float(lc.poll_s))
-    return {"done": done, "failed": failed}
+    order = {t.name: k for k, t in enumerate(tasks)}  # finish order is a race; the report is not
+    return {"done": sorted(done, key=order.__getitem__), "failed": sorted(failed, key=lambda f: order[f["name"]])}
