@@ -26,10 +26,12 @@ sensitivity:
   scales: [0, 1, 2, 4]
 calibrate:            # calibrate.enabled=true: noise levels that match the paper's Table II (calibrated/)
   enabled: false
-  deformation_per_mm: [0.03, 0.1, 0.2, 0.3]
-  drag_rotation_per_deg: [0.0, 0.05, 0.1, 0.2]
-  calibration_scale: [1, 3]
-  bend_mm: [0.0, 1.0, 2.0]
+  deformation_per_mm: [0.03, 0.05, 0.1, 0.15]
+  drag_rotation_per_deg: [0.0, 0.05, 0.1]
+  calibration_mm: [0.2, 0.5, 1.0]     # hand-eye calibration error, 1 sigma (noise.calibration_mm)
+  calibration_deg: [0.2, 0.5, 1.0]    # (noise.calibration_deg)
+  bend_mm: [0.0, 1.0]
+  noise_repeats: 4    # each trial's noise drawn this often: cell means are expected values, not one draw
   target: {e_p_mm: 1.51, e_theta_deg: 1.25}   # the paper's overall errors (45 trials, ex vivo)
   min_spearman: 0.5   # both errors must grow with the misalignment size (Spearman rho over the cells)
 

@@ -237,16 +237,40 @@ def test_bending_and_compression_bias_the_repositioning(tmp_path):
     assert "| bending |" in (tmp_path / "sensitivity.md").read_text()
 
 
+def test_tissue_drag_turns_the_needle_about_its_skin_entry():
+    sim = SimConfig()
+    r = Renderer(sim, 256, 256)
+    only_drag = NoiseConfig(**{**{k: 0.0 for k in asdict(NoiseConfig())}, "deformation_per_mm": 0.2})
+    trial, search = TrialConfig(), SearchConfig()
+    data = prepare_trial(11, 15.0, 6.0, sim, r, trial, search)
+    x: dict = {}
+    res = evaluate_trial(data, only_drag, search, trial, r, noise_seed=3, details=x)
+    nd, after = data.scene.needle, x["needle_after"]
+    assert np.allclose(after.entry, nd.entry) and after.length == pytest.approx(nd.length)  # the entry stays
+    d, a = np.asarray(nd.direction), np.asarray(after.direction)
+    side = a - (a @ d) * d  # the new direction is the half shaft plus the drag, normalised
+    drag = float(np.linalg.norm(side) / (a @ d) * 0.5 * nd.length)  # the drag at the middle of the shaft, mm
+    assert abs(side[2]) < 1e-12  # the drag is level: sideways, no depth change
+    # Seen from above the shaft turned by atan(drag / half its horizontal length).
+    h0, h1 = np.asarray(nd.direction)[:2], np.asarray(after.direction)[:2]
+    turn = math.degrees(math.acos(min(1.0, h0 @ h1 / np.linalg.norm(h0) / np.linalg.norm(h1))))
+    alpha = math.asin(abs(nd.direction[2]))
+    assert drag > 0.1 and turn == pytest.approx(math.degrees(math.atan(drag / (0.5 * nd.length * math.cos(alpha)))), rel=1e-3)
+    assert res["e_theta_deg"] == pytest.approx(turn, abs=0.15)  # the rest of e_theta: the fit on noise-free masks
+
+
 def test_calibration_picks_the_closest_qualifying_level_set(tmp_path):
     from advseg.cli.reposition import run_reposition
 
     over = ["grid.theta_deg=[5,15]", "grid.dp_mm=[0,6]", "grid.trials=2", "figures=false", "sensitivity.scales=[0,1]",
             "calibrate.enabled=true", "calibrate.deformation_per_mm=[0.03,0.3]", "calibrate.drag_rotation_per_deg=[0,0.2]",
-            "calibrate.calibration_scale=[1]", "calibrate.bend_mm=[0]", "calibrate.min_spearman=-1",
-            f"paths.output_dir={tmp_path}"]
+            "calibrate.calibration_mm=[0.2]", "calibrate.calibration_deg=[0.2]", "calibrate.bend_mm=[0]", "calibrate.min_spearman=-1",
+            "calibrate.noise_repeats=3", f"paths.output_dir={tmp_path}"]
     run_reposition(compose_cfg("reposition", GT + over))
     report = json.loads((tmp_path / "calibrated" / "calibration.json").read_text())
-    assert report["n_level_sets"] == 4 and report["n_qualifying"] == 4
+    assert report["n_level_sets"] == 4 and report["n_qualifying"] == 4 and report["noise_repeats"] == 3
+    assert all(x["e_p_mm"]["n"] == 3 * 8 for x in report["grid"])  # 8 trials, each with 3 noise draws
+    assert (tmp_path / "calibrated" / "table2.md").read_text().count("/6)") == 4  # each cell: 2 trials x 3 draws
     best = report["best"]
     assert best["max_relative_difference"] == min(x["max_relative_difference"] for x in report["grid"])
     by = {(x["noise"]["deformation_per_mm"], x["noise"]["drag_rotation_per_deg"]): x for x in report["grid"]}

@@ -285,35 +285,44 @@ def trend(summary: dict, footprint_half_mm: float) -> dict[str, float]:
 def calibrate(prepared, noise: NoiseConfig, search, trial, renderer, ccfg: dict, scales, out: Path, thetas, dps) -> dict:
     """Noise levels at which the simulated Table II matches the paper's in magnitude and trend.
 
-    A grid over the non-rigid and calibration levels (``calibrate.*``); a level set qualifies when
+    A grid over the non-rigid levels and the hand-eye calibration error (``calibrate.*``, its
+    translation and rotation separately); a level set qualifies when
     the Spearman rho of both errors against the misalignment size exceeds ``min_spearman``; among
     those, the one whose overall means are closest to the paper's (largest relative difference) wins.
-    At the winner: its Table II (success counts) and the sensitivity to each source.
+    Each trial's noise is drawn ``calibrate.noise_repeats`` times: the cell means (5 trials in the
+    paper) are then estimates of their expected values, not of one draw, so the trend test does not
+    hinge on one unlucky trial. At the winner: its Table II (success counts) and the sensitivity to
+    each source.
     """
     import itertools
 
-    target = ccfg["target"]
+    target, repeats = ccfg["target"], int(ccfg.get("noise_repeats", 1))
+    if repeats < 1:
+        raise ValueError(f"calibrate.noise_repeats={repeats}: must be at least 1")
     results = []
-    for d, r, c, b in itertools.product(ccfg["deformation_per_mm"], ccfg["drag_rotation_per_deg"],
-                                        ccfg["calibration_scale"], ccfg["bend_mm"]):
+    for d, r, cm, cd, b in itertools.product(ccfg["deformation_per_mm"], ccfg["drag_rotation_per_deg"],
+                                             ccfg["calibration_mm"], ccfg["calibration_deg"], ccfg["bend_mm"]):
         nz = replace(noise, deformation_per_mm=float(d), drag_rotation_per_deg=float(r), bend_mm=float(b),
-                     calibration_mm=noise.calibration_mm * float(c), calibration_deg=noise.calibration_deg * float(c))
-        rows = [evaluate_trial(x, nz, search, trial, renderer, noise_seed=x.seed + 1) for x in prepared]
+                     calibration_mm=float(cm), calibration_deg=float(cd))
+        rows = [evaluate_trial(x, nz, search, trial, renderer, noise_seed=x.seed + 1 + r)
+                for r in range(repeats) for x in prepared]
         s = summarise_trials(rows)
         rho = trend(s, trial.footprint_half_mm)
         rel = max(abs(s["e_p_mm"]["mean"] - target["e_p_mm"]) / target["e_p_mm"],
                   abs(s["e_theta_deg"]["mean"] - target["e_theta_deg"]) / target["e_theta_deg"])
         results.append({"noise": {"deformation_per_mm": float(d), "drag_rotation_per_deg": float(r),
-                                  "calibration_scale": float(c), "bend_mm": float(b)},
+                                  "calibration_mm": float(cm), "calibration_deg": float(cd), "bend_mm": float(b)},
                          "e_p_mm": s["e_p_mm"], "e_theta_deg": s["e_theta_deg"], "n_success": s["n_success"],
                          "spearman": rho, "max_relative_difference": rel, "_noise": nz, "_summary": s})
     ok = [x for x in results if min(x["spearman"].values()) > float(ccfg["min_spearman"])]
     best = min(ok or results, key=lambda x: x["max_relative_difference"])
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table2.md").write_text(table2_markdown(best["_summary"], thetas, dps, "At the calibrated noise levels"))
+    (out / "table2.md").write_text(table2_markdown(best["_summary"], thetas, dps,
+                                                   f"At the calibrated noise levels ({repeats} noise draws per trial)"))
     sens = sensitivity(prepared, best["_noise"], search, trial, renderer, scales, out)
     public = [{k: v for k, v in x.items() if not k.startswith("_")} for x in results]
-    report = {"target": target, "min_spearman": float(ccfg["min_spearman"]), "n_level_sets": len(results),
+    report = {"target": target, "min_spearman": float(ccfg["min_spearman"]), "noise_repeats": repeats,
+              "n_level_sets": len(results),
               "n_qualifying": len(ok), "best": {k: v for k, v in best.items() if not k.startswith("_")},
               "noise": asdict(best["_noise"]), "grid": public, "sensitivity": sens}
     write_json(out / "calibration.json", report)
@@ -321,16 +330,17 @@ def calibrate(prepared, noise: NoiseConfig, search, trial, renderer, ccfg: dict,
     lines = ["Noise levels against the paper's Table II (e_p 1.51 +- 0.95 mm, e_theta 1.25 +- 0.79 deg, errors growing "
              "with misalignment). Qualifying: Spearman rho of both errors against the misalignment size (dP + "
              f"{trial.footprint_half_mm:g} mm x dTheta) above {ccfg['min_spearman']}; {len(ok)} of {len(results)} level sets "
-             "qualify. Closest first:", "",
-             "| deformation (mm/mm) | rotation drag (deg/deg) | calibration x | bend (mm) | e_p (mm) | e_theta (deg) | "
-             "rho e_p | rho e_theta | max rel. diff | success |", "|---|---|---|---|---|---|---|---|---|---|"]
+             f"qualify. Each trial's noise drawn {repeats} time(s); success counts over all draws. Closest first:", "",
+             "| deformation (mm/mm) | rotation drag (deg/deg) | hand-eye (mm) | hand-eye (deg) | bend (mm) | e_p (mm) | "
+             "e_theta (deg) | rho e_p | rho e_theta | max rel. diff | success |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for x in ranked:
         n = x["noise"]
-        lines.append(f"| {n['deformation_per_mm']:g} | {n['drag_rotation_per_deg']:g} | {n['calibration_scale']:g} | "
+        lines.append(f"| {n['deformation_per_mm']:g} | {n['drag_rotation_per_deg']:g} | {n['calibration_mm']:g} | "
+                     f"{n['calibration_deg']:g} | "
                      f"{n['bend_mm']:g} | {x['e_p_mm']['mean']:.2f} +- {x['e_p_mm']['std']:.2f} | "
                      f"{x['e_theta_deg']['mean']:.2f} +- {x['e_theta_deg']['std']:.2f} | {x['spearman']['e_p_mm']:.2f} | "
                      f"{x['spearman']['e_theta_deg']:.2f} | {100 * x['max_relative_difference']:.0f} % | "
-                     f"{x['n_success']}/{len(prepared)} |")
+                     f"{x['n_success']}/{repeats * len(prepared)} |")
     (out / "calibration.md").write_text("\n".join(lines) + "\n")
     return report["best"]
 

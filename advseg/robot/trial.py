@@ -17,7 +17,8 @@ Noise sources (all from config, :class:`NoiseConfig`):
 - segmentation jitter (mm, in the image plane), outlier detections (random points) and dropouts;
 - tissue deformation: the needle moves with the tissue the probe drags while it is repositioned,
   ``deformation_per_mm`` per mm of probe motion (translation + footprint half-length x rotation),
-  and turns with it, ``drag_rotation_per_deg`` degrees per degree of probe rotation;
+  sideways at the middle of the inserted shaft, so it pivots about the skin entry (which stays);
+  the tissue also turns it, ``drag_rotation_per_deg`` degrees per degree of probe rotation;
 - needle bending (``bend_mm``): a cantilever shaft (:mod:`advseg.robot.nonrigid`) whose tip
   deflection at 50 mm inserted length is ``bend_mm`` and grows as the cube of the length, bent in a
   random direction per trial. The transverse points lie on the bent shaft, and the errors are
@@ -214,7 +215,10 @@ def evaluate_trial(data: TrialData, noise: NoiseConfig, search: SearchConfig, tr
         lateral = np.cross([0.0, 0.0, 1.0], nd.direction)
         lateral /= max(np.linalg.norm(lateral), 1e-12)
         drag = rng.normal(0.0, noise.deformation_per_mm * moved) * lateral
-    moved_needle = replace(nd, entry=nd.entry + drag)
+    # The inserted shaft follows the dragged tissue at its middle while the skin entry stays (the hub
+    # is held): the needle turns about its entry, so drag costs e_theta as well as e_p.
+    half = 0.5 * nd.length * np.asarray(nd.direction, float)
+    moved_needle = replace(nd, direction=(half + drag) / np.linalg.norm(half + drag))
     if noise.drag_rotation_per_deg > 0:  # the tissue turns the needle (and its bend) about the vertical at the entry
         turn = Rotation.from_rotvec(np.radians(rng.normal(0.0, noise.drag_rotation_per_deg * abs(adj.dtheta_deg)))
                                     * np.array([0.0, 0.0, 1.0]))

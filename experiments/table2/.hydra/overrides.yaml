@@ -1,1 +1,0 @@
-- paths.output_dir=experiments/table2
