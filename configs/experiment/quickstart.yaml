@@ -39,5 +39,8 @@ optim:
   generator: {lr: 2.0e-4}
   discriminator: {lr: 1.0e-4}
 scheduler:
+  # Phase 1 decays to 1e-5 (cosine): at a constant 1e-3 the validation IoU swung 0.33-0.50 from one
+  # epoch to the next, so the "best" checkpoint was a matter of luck (37/45 robot trials against 41/45).
+  supervised: {_target_: torch.optim.lr_scheduler.CosineAnnealingLR, eta_min: 1.0e-5}
   generator: {step_size: 2}
   discriminator: {step_size: 2}
