@@ -43,7 +43,7 @@ val:
 paths:
   root_dir: .
   data_dir: ./data
-  output_dir: /tmp/t7/outputs/quickstart
+  output_dir: /work/main/outputs/qs_cos
 sim:
   probe:
     width_mm: 51.3
@@ -258,7 +258,7 @@ data:
   normalisation: minmax
   crop: none
   splits_file: null
-  splits_out: /tmp/t7/outputs/quickstart/splits.json
+  splits_out: /work/main/outputs/qs_cos/splits.json
   simulate:
     n_sweeps: 40
     frames_per_sweep: 16
@@ -345,7 +345,9 @@ trainer:
   fast_dev_run: false
   benchmark: false
 scheduler:
-  supervised: null
+  supervised:
+    _target_: torch.optim.lr_scheduler.CosineAnnealingLR
+    eta_min: 1.0e-05
   generator:
     _target_: torch.optim.lr_scheduler.StepLR
     step_size: 2
@@ -357,7 +359,7 @@ scheduler:
 callbacks: {}
 logger:
   _target_: lightning.pytorch.loggers.TensorBoardLogger
-  save_dir: /tmp/t7/outputs/quickstart
+  save_dir: /work/main/outputs/qs_cos
   name: tensorboard
   version: ''
   default_hp_metric: false
