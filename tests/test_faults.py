@@ -68,6 +68,12 @@ def test_reposition_without_a_model_names_the_demo_checkpoint_and_writes_nothing
     proc = run("reposition", "segmentation=gt", f"paths.output_dir={out}")
     assert_one_line(proc, "segmentation='gt'")
     assert not out.exists()
+    out.mkdir()
+    (out / "table2.md").write_text("an earlier table\n")
+    proc = run("reposition", "segmentation=ground_truth", "calibrate.enabled=true", "calibrate.noise_repeats=0",
+               f"paths.output_dir={out}")
+    assert_one_line(proc, "calibrate.noise_repeats=0")
+    assert [p.name for p in out.iterdir()] == ["table2.md"] and (out / "table2.md").read_text() == "an earlier table\n"
 
 
 def test_a_simulated_folder_made_with_other_settings_is_refused_unchanged(tmp_path):

@@ -193,6 +193,8 @@ def run_reposition(cfg: DictConfig) -> dict:
     search = SearchConfig(**to_dict(cfg.search))
     noise = NoiseConfig(**to_dict(cfg.noise))
     source = segmentation_source(cfg)
+    if cfg.get("calibrate") and cfg.calibrate.enabled:
+        noise_repeats(cfg.calibrate)  # before anything is rendered or written
     segment, size = None, GROUND_TRUTH_IMAGE_SIZE
     if source is not None:
         from ..inference import Segmenter
@@ -282,6 +284,14 @@ def trend(summary: dict, footprint_half_mm: float) -> dict[str, float]:
     return out
 
 
+def noise_repeats(ccfg) -> int:
+    """``calibrate.noise_repeats``, checked (at least 1)."""
+    repeats = ccfg.get("noise_repeats", 1)
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        raise ValueError(f"calibrate.noise_repeats={repeats!r}: must be a whole number of at least 1")
+    return repeats
+
+
 def calibrate(prepared, noise: NoiseConfig, search, trial, renderer, ccfg: dict, scales, out: Path, thetas, dps) -> dict:
     """Noise levels at which the simulated Table II matches the paper's in magnitude and trend.
 
@@ -296,16 +306,14 @@ def calibrate(prepared, noise: NoiseConfig, search, trial, renderer, ccfg: dict,
     """
     import itertools
 
-    target, repeats = ccfg["target"], int(ccfg.get("noise_repeats", 1))
-    if repeats < 1:
-        raise ValueError(f"calibrate.noise_repeats={repeats}: must be at least 1")
+    target, repeats = ccfg["target"], noise_repeats(ccfg)
     results = []
     for d, r, cm, cd, b in itertools.product(ccfg["deformation_per_mm"], ccfg["drag_rotation_per_deg"],
                                              ccfg["calibration_mm"], ccfg["calibration_deg"], ccfg["bend_mm"]):
         nz = replace(noise, deformation_per_mm=float(d), drag_rotation_per_deg=float(r), bend_mm=float(b),
                      calibration_mm=float(cm), calibration_deg=float(cd))
-        rows = [evaluate_trial(x, nz, search, trial, renderer, noise_seed=x.seed + 1 + r)
-                for r in range(repeats) for x in prepared]
+        rows = [evaluate_trial(x, nz, search, trial, renderer, noise_seed=x.seed + 1 + k)
+                for k in range(repeats) for x in prepared]
         s = summarise_trials(rows)
         rho = trend(s, trial.footprint_half_mm)
         rel = max(abs(s["e_p_mm"]["mean"] - target["e_p_mm"]) / target["e_p_mm"],
