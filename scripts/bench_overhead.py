@@ -88,7 +88,7 @@ def bare(args) -> None:
     sch = to_dict(cfg.scheduler)
     n_sup, n_adv = int(cfg.phases.supervised_epochs), int(cfg.phases.adversarial_epochs)
     scheds = {k: build_scheduler(sch.get(k), opts[k], n_sup if k == "supervised" else n_adv, len(train_dl), f"scheduler.{k}")
-              for k in opts}  # the trainer's own schedules (phase 1 constant: scheduler.supervised is null)
+              for k in opts}  # the trainer's own schedules (the quickstart's: cosine in phase 1, steps in phase 2)
     stats = MaskStats(0.5)
     out.mkdir(parents=True, exist_ok=True)
     for epoch in range(n_sup + n_adv):
@@ -112,7 +112,7 @@ def bare(args) -> None:
             d_loss.backward()
             opts["discriminator"].step()
         for k in (("supervised",) if epoch < n_sup else ("generator", "discriminator")):
-            scheds[k].step()  # once per epoch of its phase: step schedules (the quickstart's) are per epoch
+            scheds[k].step()  # once per epoch of its phase: the quickstart's schedules are per epoch
         gen.eval()
         stats.reset()
         with torch.no_grad():
