@@ -96,6 +96,24 @@ def test_empty_and_noise_masks_are_no_needle():
     assert r.metrics["false_positive"] == 0.0 and math.isnan(r.metrics["iou"])
 
 
+def test_a_crossing_too_small_to_determine_is_missed_only_without_overlap():
+    gt = np.zeros((64, 64), bool)
+    gt[30:32, 40:42] = True  # a transverse crossing: 4 px, under needle.min_area_px = 8
+    assert find_needle(gt) is None
+    on = np.zeros_like(gt)
+    on[30:33, 40:43] = True  # found: 4 of its 9 pixels on the crossing
+    off = np.roll(on, 10, axis=1)  # the same blob 10 px to the side
+    assert evaluate_frame(on, gt, (0.4, 0.4)).metrics["missed"] == 0.0
+    assert evaluate_frame(off, gt, (0.4, 0.4)).metrics["missed"] == 1.0
+    assert evaluate_frame(np.zeros_like(gt), gt, (0.4, 0.4)).metrics["missed"] == 1.0
+    needle = band((64, 64), (20, 5), (20, 55), 1.5)  # a determinable needle: it must be determined in the prediction
+    assert find_needle(needle) is not None
+    speck = np.zeros_like(needle)
+    speck[20:22, 30:32] = True  # 4 px on it: too small to be a needle
+    assert evaluate_frame(speck, needle, (0.4, 0.4)).metrics["missed"] == 1.0
+    assert evaluate_frame(needle, needle, (0.4, 0.4)).metrics["missed"] == 0.0
+
+
 def test_shifted_mask_gives_tip_error_k_times_spacing():
     gt = band((200, 300), (100, 0), (100, 200), 3.0)
     k = 7

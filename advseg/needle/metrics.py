@@ -126,7 +126,10 @@ def evaluate_frame(pred: np.ndarray, gt: np.ndarray, spacing: tuple[float, float
         m.update(tip_error_mm=nan, angle_error_deg=nan, center_error_mm=nan,
                  pred_length_mm=pr_n.length_mm if pr_n else nan, gt_length_mm=gt_n.length_mm if gt_n else nan)
     m["false_positive"] = float((not has_gt) and pr_n is not None)
-    m["missed"] = float(has_gt and pr_n is None)
+    # A ground truth too small for the determination (a transverse crossing, a needle just entering)
+    # cannot be "found" as a needle; such a frame is missed when no predicted pixel lies on it.
+    found = pr_n is not None if gt_n is not None else bool((pred & gt).any())
+    m["missed"] = float(has_gt and not found)
     return FrameResult(m, pr_n, gt_n)
 
 
