@@ -127,8 +127,8 @@ def evaluate_frame(pred: np.ndarray, gt: np.ndarray, spacing: tuple[float, float
                  pred_length_mm=pr_n.length_mm if pr_n else nan, gt_length_mm=gt_n.length_mm if gt_n else nan)
     m["false_positive"] = float((not has_gt) and pr_n is not None)
     # A ground truth too small for the determination (a transverse crossing, a needle just entering)
-    # cannot be "found" as a needle; such a frame is missed when no predicted pixel lies on it.
-    found = pr_n is not None if gt_n is not None else bool((pred & gt).any())
+    # cannot be "found" as a needle; such a frame is missed when no predicted pixel lies on it (recall 0).
+    found = pr_n is not None if gt_n is not None else bool(has_gt and m["recall"] > 0)
     m["missed"] = float(has_gt and not found)
     return FrameResult(m, pr_n, gt_n)
 
