@@ -91,9 +91,17 @@ class ExportedNetwork:
             return self._module(torch.from_numpy(x)).numpy()
 
 
+TTA_MODES = ("none", "flip")
+
+
 class Segmenter:
     """[Crop to the imaging field] -> normalise -> letterbox -> network -> sigmoid -> back to the
     native grid -> threshold. With ``crop="auto"`` the result is placed back into the full frame.
+
+    ``tta="flip"`` (test-time mirroring, as nnU-Net does by default) averages the probabilities of
+    the frame and of its left-right mirror image, mirrored back: a B-mode frame mirrored about its
+    centre line is what the probe turned by 180 degrees sees, so the network should agree with itself.
+    It costs a second forward pass (batched with the first for a PyTorch generator).
 
     The network is a PyTorch generator (a checkpoint) or an :class:`ExportedNetwork`
     (:meth:`from_model` on ``scripts/export.py`` output); pre- and post-processing are the same.
@@ -101,21 +109,23 @@ class Segmenter:
 
     def __init__(self, generator: nn.Module | None, letterbox: Letterbox, normalisation: str = "minmax",
                  threshold: float = 0.5, device: str = "cpu", crop: str = "none",
-                 network: ExportedNetwork | None = None, phase: str | None = None):
+                 network: ExportedNetwork | None = None, phase: str | None = None, tta: str = "none"):
         if crop not in CROP_MODES:
             raise ValueError(f"crop={crop!r}: must be one of {list(CROP_MODES)}")
+        if tta not in TTA_MODES:
+            raise ValueError(f"tta={tta!r}: must be one of {list(TTA_MODES)}")
         if (generator is None) == (network is None):
             raise ValueError("Segmenter needs exactly one of a generator and an exported network")
         self.generator = generator.to(device).eval() if generator is not None else None
         self.network = network
         self.letterbox, self.normalisation, self.threshold = letterbox, normalisation, float(threshold)
-        self.crop = crop
+        self.crop, self.tta = crop, tta
         self.device = torch.device(device)
         self.phase = phase  # the training phase that wrote the weights (supervised | adversarial), when recorded
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
-                        crop: str | None = None) -> Segmenter:
+                        crop: str | None = None, tta: str = "none") -> Segmenter:
         """Rebuild the generator and its pre-processing from an AdvSeg training checkpoint (``crop``: the run's by default)."""
         ckpt = load_training_checkpoint(path)
         hp = ckpt["hyper_parameters"]
@@ -128,15 +138,15 @@ class Segmenter:
         lb = Letterbox(tuple(size) if size else None, int(pre.get("multiple", 32)))
         thr = threshold if threshold is not None else (hp.get("val") or {}).get("threshold", 0.5)
         return cls(generator, lb, pre.get("normalisation", "minmax"), thr, device, crop or pre.get("crop") or "none",
-                   phase=ckpt.get("advseg_phase"))
+                   phase=ckpt.get("advseg_phase"), tta=tta)
 
     @classmethod
     def from_model(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
-                   crop: str | None = None, threads: int | None = None) -> "Segmenter":
+                   crop: str | None = None, threads: int | None = None, tta: str = "none") -> "Segmenter":
         """A checkpoint (``.ckpt``) or an export: its folder, its ``model.json`` or the model file next to it."""
         sidecar = export_sidecar(path)
         if sidecar is None:  # a checkpoint, or something the checkpoint loader names
-            return cls.from_checkpoint(path, device, threshold, crop)
+            return cls.from_checkpoint(path, device, threshold, crop, tta)
         if not sidecar.is_file():
             raise CheckpointError(f"model={path}: no model.json beside it (export with scripts/export.py)")
         try:
@@ -154,7 +164,7 @@ class Segmenter:
                                   f"input_shape {list(want)}")
         thr = threshold if threshold is not None else float(spec.get("threshold", 0.5))
         return cls(None, Letterbox(tuple(size), multiple), spec.get("normalisation", "minmax"), thr, device,
-                   crop or spec.get("crop") or "none", network=net, phase=spec.get("checkpoint_phase"))
+                   crop or spec.get("crop") or "none", network=net, phase=spec.get("checkpoint_phase"), tta=tta)
 
     def _sync(self) -> None:
         if self.device.type == "cuda":
@@ -175,12 +185,16 @@ class Segmenter:
         xt, p = self.prepare(box.crop(image))
         self._sync()
         t1 = time.perf_counter()
-        if self.network is not None:
-            prob = 1.0 / (1.0 + np.exp(-self.network(xt.cpu().numpy())[0, 0].astype(np.float32)))
+        if self.network is not None:  # an export takes one frame at a time (its batch size is fixed)
+            x = xt.cpu().numpy()
+            views = [x, x[..., ::-1].copy()] if self.tta == "flip" else [x]
+            probs = [1.0 / (1.0 + np.exp(-self.network(v)[0, 0].astype(np.float32))) for v in views]
         else:
-            logits = self.generator(xt)
+            batch = torch.cat([xt, xt.flip(-1)]) if self.tta == "flip" else xt
+            logits = self.generator(batch)
             self._sync()
-            prob = torch.sigmoid(logits)[0, 0].float().cpu().numpy()
+            probs = list(torch.sigmoid(logits)[:, 0].float().cpu().numpy())
+        prob = probs[0] if len(probs) == 1 else 0.5 * (probs[0] + probs[1][:, ::-1])
         t2 = time.perf_counter()
         prob = box.uncrop(self.letterbox.to_native(prob, p, nearest=False).astype(np.float32))
         mask = prob > self.threshold

@@ -19,6 +19,7 @@ allow_train_frames: false
 threshold: null       # null: the run's validation threshold
 device: cpu
 crop: null            # null: the run's data.crop; auto: segment only the imaging field of screen captures
+tta: none             # flip: average the probabilities of each frame and its mirror image (2 passes)
 n_overlays: 8         # image | truth | prediction PNGs with the fitted needles
 continuity_threshold: 0.7
 

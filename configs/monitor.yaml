@@ -13,6 +13,7 @@ folder: null         # a dataset folder (masks used unless ckpt_path is given)
 ckpt_path: null      # segment the frames with a trained model instead of using ground-truth masks
 model: null          # or with an export (scripts/export.py: EXPORT/model.json)
 device: cpu
+tta: none             # flip: average the probabilities of each frame and its mirror image (2 passes)
 scenario:
   frames: 80
   onset_frame: 50    # the probe starts to turn here

@@ -18,6 +18,7 @@ start_s: null
 end_s: null
 threshold: null            # null: the run's validation threshold
 crop: null                 # null: the run's data.crop; auto: segment only the imaging field
+tta: none                  # flip: average the probabilities of each frame and its mirror image (2 passes)
 device: cpu
 video: true                # write overlay_<recording>.mp4
 fps: 10

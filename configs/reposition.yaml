@@ -17,6 +17,7 @@ demo_ckpt: ${paths.root_dir}/outputs/quickstart/checkpoints/best.ckpt
 compare_ground_truth: true   # with a model: also ground-truth masks + noise on the same trials, side by side
 figures: true         # figures/trial_theta<T>_dp<P>.png: a 3-D view of the first trial of each cell
 device: cpu
+tta: none             # flip: average the network's probabilities over each frame and its mirror image
 grid:                 # the paper's Table II: 3 x 3 cells, 5 trials each
   theta_deg: [5, 10, 15]
   dp_mm: [0, 3, 6]

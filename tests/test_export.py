@@ -43,6 +43,22 @@ def test_export_agrees_with_the_checkpoint(exports, fmt):
         assert (na is None) == (nb is None)
         if na is not None:
             assert np.hypot(*(np.array(na.tip) - np.array(nb.tip))) <= 1.0
+    eager_tta, exported_tta = (Segmenter.from_model(p, threshold=0.3, tta="flip") for p in (ckpt, paths[fmt]))
+    for img in sample_frames((120, 130), n=2, seed=4):
+        assert np.abs(eager_tta.predict(img).prob - exported_tta.predict(img).prob).max() < 1e-3
+
+
+def test_flip_tta_averages_the_frame_and_its_mirror_and_is_mirror_equivariant(exports):
+    ckpt, _ = exports
+    plain, tta = Segmenter.from_checkpoint(ckpt), Segmenter.from_checkpoint(ckpt, tta="flip")
+    for img in sample_frames((64, 64), n=3, seed=5):  # the network's own size: no padding, so mirroring is exact
+        expected = 0.5 * (plain.predict(img).prob + plain.predict(img[:, ::-1].copy()).prob[:, ::-1])
+        got = tta.predict(img).prob
+        np.testing.assert_allclose(got, expected, atol=1e-5)
+        np.testing.assert_allclose(tta.predict(img[:, ::-1].copy()).prob, got[:, ::-1], atol=1e-5)
+        assert np.abs(got - plain.predict(img).prob).max() > 1e-4  # the trained network is not mirror-symmetric
+    with pytest.raises(ValueError, match="tta='rot90'"):
+        Segmenter.from_checkpoint(ckpt, tta="rot90")
 
 
 def test_corrupt_or_mismatched_export_is_refused(exports, tmp_path):

@@ -55,7 +55,7 @@ def predict(cfg: DictConfig) -> dict:
     recs = [open_recording(p, kind) for p in find_recordings(cfg.src, kind)]
     spacing = recording_spacing(cfg, recs)
     seg = Segmenter.from_model(cfg.get("model") or cfg.ckpt_path, device=str(cfg.get("device", "cpu")),
-                               threshold=cfg.get("threshold"), crop=cfg.get("crop"))
+                               threshold=cfg.get("threshold"), crop=cfg.get("crop"), tta=str(cfg.get("tta", "none")))
     needle_cfg = DetectionConfig(**to_dict(cfg.needle))
     mon_cfg = MonitorConfig(**to_dict(cfg.misalignment))
     out.mkdir(parents=True, exist_ok=True)

@@ -199,7 +199,7 @@ def run_reposition(cfg: DictConfig) -> dict:
     if source is not None:
         from ..inference import Segmenter
 
-        seg = Segmenter.from_model(source, device=str(cfg.get("device", "cpu")))
+        seg = Segmenter.from_model(source, device=str(cfg.get("device", "cpu")), tta=str(cfg.get("tta", "none")))
 
         def segment(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             pred = seg.predict(image)

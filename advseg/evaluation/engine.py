@@ -121,7 +121,8 @@ def evaluate(cfg: DictConfig) -> dict:
         from ..inference import Segmenter
 
         segmenter = Segmenter.from_model(ckpt, device=str(cfg.get("device", "cpu")),
-                                         threshold=cfg.get("threshold"), crop=cfg.get("crop"))
+                                         threshold=cfg.get("threshold"), crop=cfg.get("crop"),
+                                         tta=str(cfg.get("tta", "none")))
     else:
         preds = list_stems(Path(pred_dir))
         missing = [i for i in ids if i not in preds]
