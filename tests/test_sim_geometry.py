@@ -118,3 +118,26 @@ def test_needle_brighter_than_background_and_shadow_below():
     above = img[max(top - 40, 0) : top - 10, c - 2 : c + 3].mean()
     below = img[top + 40 : top + 70, c - 2 : c + 3].mean()
     assert below < above
+
+
+def test_near_needle_fascia_run_alongside_the_shaft():
+    base = SimConfig().to_dict()
+    cfg = SimConfig.from_dict({**base, "fascia": {**base["fascia"], "needle_parallel_fraction": 1.0,
+                                                  "near_needle_fraction": 1.0, "near_needle_mm": [0.5, 2.0]}})
+    gaps = []
+    for seed in range(20):
+        scene = sample_scene(np.random.default_rng(seed), cfg)
+        nd = scene.needle
+        mid = nd.entry + 0.5 * nd.max_length * nd.direction
+        for f in scene.fascia:
+            gap = float(f.surface.height(np.array(mid[0]), np.array(0.0))) - mid[2]
+            assert 0.5 - f.surface.amp - 1e-9 <= abs(gap) <= 2.0 + f.surface.amp + 1e-9  # waviness aside: the drawn offset
+            assert f.x0 <= mid[0] <= f.x1
+            gaps.append(gap)
+    assert min(gaps) < 0 < max(gaps)  # above and below the shaft
+    # Switched off, the sheets lie anywhere in depth: most are far from the shaft's middle.
+    cfg_off = SimConfig.from_dict({**base, "fascia": {**base["fascia"], "needle_parallel_fraction": 1.0}})
+    far = [abs(float(f.surface.height(np.array(m[0]), np.array(0.0))) - m[2]) > 3.0
+           for s in range(20) for sc in [sample_scene(np.random.default_rng(s), cfg_off)]
+           for m in [sc.needle.entry + 0.5 * sc.needle.max_length * sc.needle.direction] for f in sc.fascia]
+    assert np.mean(far) > 0.6

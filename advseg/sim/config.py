@@ -108,6 +108,10 @@ class FasciaConfig:
     amplitude: Range = field(default_factory=lambda: [8.0, 30.0])  # relative to unit tissue
     gap_fraction: Range = field(default_factory=lambda: [0.0, 0.35])
     needle_parallel_fraction: float = 0.3  # share of fascia tilted like the needle (hard negatives)
+    # of those: laid alongside the shaft, near_needle_mm above or below it (needles are often advanced
+    # along a fascial plane); across the needle its crossing then sits on or beside the fascia's line
+    near_needle_fraction: float = 0.0
+    near_needle_mm: Range = field(default_factory=lambda: [0.3, 3.0])
 
 
 @dataclass

@@ -175,14 +175,25 @@ def sample_scene(rng: np.random.Generator, cfg: SimConfig, with_needle: bool = T
     f = cfg.fascia
     fascia = []
     for _ in range(draw_int(rng, f.count)):
-        if needle_tilt is not None and rng.uniform() < f.needle_parallel_fraction:
+        parallel = needle_tilt is not None and rng.uniform() < f.needle_parallel_fraction
+        if parallel:
             tilt = needle_tilt + rng.normal(0, 4.0)  # hard negative: tilted like the needle
         else:
             tilt = rng.normal(0, f.tilt_deg_std)
-        # Heading 0 tilts the sheet in the x-z plane, the plane the needle lies in.
-        surface = _boundary(rng, rng.uniform(3.0, depth - 3.0), tilt, rng.normal(0, 0.2), waviness * 0.5)
+        sheet_depth = rng.uniform(3.0, depth - 3.0)
+        heading = rng.normal(0, 0.2)  # 0 tilts the sheet in the x-z plane, the plane the needle lies in
+        # Drawn only when switched on, so that the default scenes stay what they were.
+        near = parallel and f.near_needle_fraction > 0 and rng.uniform() < f.near_needle_fraction
+        if near:  # along the shaft: at the middle of the longest shaft, shifted up or down
+            mid = needle.entry + 0.5 * needle.max_length * needle.direction
+            offset = float(rng.choice([-1.0, 1.0])) * draw(rng, f.near_needle_mm)
+            slope = np.tan(np.radians(tilt)) * np.cos(heading)  # Boundary.gx; its depth is the height at x = y = 0
+            sheet_depth = float(mid[2] + offset - slope * mid[0])
+        surface = _boundary(rng, sheet_depth, tilt, heading, waviness * 0.5)
         length = draw(rng, f.length_mm)
         x0 = rng.uniform(-width / 2 - 5, width / 2 + 5 - length)
+        if near:  # over the middle of the longest shaft
+            x0 = float(mid[0]) - rng.uniform(0.2, 0.8) * length
         fascia.append(
             Fascia(
                 surface=surface,
