@@ -71,7 +71,10 @@ class SearchConfig:
     """Transverse search: probe turned by ``turn_deg``, ``range_mm`` along its short axis in ``step_mm`` steps."""
 
     turn_deg: float = 90.0
-    range_mm: float = 20.0
+    # 40 mm (81 frames, 4 s at 10 mm/s): a network's misses over part of the shaft (a fascia beside it, a faint
+    # stretch) still leave enough crossings and lever arm; at 20 mm two runs of the quickstart recipe restored
+    # 41 and 38 of 45 trials, at 40 mm 44 and 43 (experiments/table2_network/seeds.md)
+    range_mm: float = 40.0
     step_mm: float = 0.5
     speed_mm_s: float = 10.0
     correction: str = "centre"  # centre (the paper's slice-thickness correction) | top
