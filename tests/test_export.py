@@ -43,9 +43,6 @@ def test_export_agrees_with_the_checkpoint(exports, fmt):
         assert (na is None) == (nb is None)
         if na is not None:
             assert np.hypot(*(np.array(na.tip) - np.array(nb.tip))) <= 1.0
-    eager_tta, exported_tta = (Segmenter.from_model(p, threshold=0.3, tta="flip") for p in (ckpt, paths[fmt]))
-    for img in sample_frames((120, 130), n=2, seed=4):
-        assert np.abs(eager_tta.predict(img).prob - exported_tta.predict(img).prob).max() < 1e-3
 
 
 def test_flip_tta_averages_the_frame_and_its_mirror_and_is_mirror_equivariant(exports):
