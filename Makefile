@@ -31,6 +31,8 @@ test-slow: $(STAMP)
 bench: $(STAMP)
 	$(PY) scripts/bench_data.py
 	$(PY) scripts/bench_train.py
+	$(PY) scripts/bench_demo.py
+	$(PY) scripts/bench_predict.py
 
 clean:
 	rm -rf outputs .pytest_cache

@@ -10,6 +10,8 @@ with its checkpoint is deleted and refused.
 from __future__ import annotations
 
 import json
+import shutil
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -102,36 +104,43 @@ def export_model(ckpt_path: str | Path, fmt: str, out: str | Path, fp16: bool = 
     pre = dict(hp.get("preprocess") or {})
     shape = input_shape(pre)
     eager = Segmenter.from_checkpoint(ckpt_path)
+    target_name = FORMATS[fmt]
+    if (out / target_name).exists() or (out / SIDECAR).exists():
+        raise FileExistsError(f"{out} already holds an export ({target_name}); choose another paths.output_dir")
     out.mkdir(parents=True, exist_ok=True)
-    target = out / FORMATS[fmt]
-    if target.exists() or (out / SIDECAR).exists():
-        raise FileExistsError(f"{out} already holds an export ({target.name}); choose another paths.output_dir")
+    for old in out.glob(".export-staging-*"):  # what an interrupted export left: never used, safe to drop
+        shutil.rmtree(old, ignore_errors=True)
+    # Everything is written and checked in a staging folder, then moved into place: a killed export
+    # leaves no model.json, and a model.json without its check is never used (Segmenter refuses it).
+    stage = out / f".export-staging-{uuid.uuid4().hex[:8]}"
+    stage.mkdir()
+    target = stage / target_name
     x = torch.zeros(1, 1, *shape)
     try:
-        _export(eager.generator.cpu().eval(), fmt, target, x, fp16)
+        _export(eager.generator.cpu().eval().to(memory_format=torch.contiguous_format), fmt, target, x, fp16)
         spec = {"format": fmt, "file": target.name, "input_shape": list(shape), "image_size": pre.get("image_size"),
                 "multiple": int(pre.get("multiple", 32)), "normalisation": pre.get("normalisation", "minmax"),
                 "crop": pre.get("crop") or "none", "threshold": eager.threshold, "fp16": bool(fp16),
                 "generator": {k: v for k, v in hp["generator"].items() if k not in ("encoder_weights", "init")},
                 "source_checkpoint": str(ckpt_path), "checkpoint_phase": ckpt.get("advseg_phase"),
                 "checkpoint_epoch": ckpt.get("epoch"), **_run_info(ckpt_path)}
-        (out / SIDECAR).write_text(json.dumps(spec))
-        exported = Segmenter.from_model(out / SIDECAR)
+        (stage / SIDECAR).write_text(json.dumps(spec))
+        # the file this function just wrote: trusted, and not checked yet
+        exported = Segmenter.from_model(stage / SIDECAR, trust_torchscript=True, require_check=False)
         diffs, ious = [], []
         for img in sample_frames(tuple(int(s) for s in (pre.get("image_size") or shape)), n_check):
             a, b = eager.predict(img), exported.predict(img)
             diffs.append(float(np.abs(a.prob - b.prob).max()))
             ious.append(mask_iou(a.mask, b.mask))
-        spec["check"] = {"frames": len(diffs), "max_abs_prob_diff": max(diffs), "min_mask_iou": min(ious)}
         if max(diffs) > TOLERANCE[bool(fp16)]:
-            raise ExportError(f"{target}: differs from {ckpt_path} by {max(diffs):.2e} in probability "
-                              f"(tolerance {TOLERANCE[bool(fp16)]:.0e}); export removed")
-        write_json(out / SIDECAR, spec)
-    except Exception:
-        for p in (target, out / SIDECAR, target.with_suffix(".bin"), target.with_suffix(".onnx")):
-            if p.exists():
-                p.unlink()
-        raise
+            raise ExportError(f"{out / target_name}: differs from {ckpt_path} by {max(diffs):.2e} in probability "
+                              f"(tolerance {TOLERANCE[bool(fp16)]:.0e}); nothing was written")
+        spec["check"] = {"frames": len(diffs), "max_abs_prob_diff": max(diffs), "min_mask_iou": min(ious)}
+        write_json(stage / SIDECAR, spec)
+        for f in sorted(stage.iterdir(), key=lambda p: p.name == SIDECAR):  # model.json last
+            f.replace(out / f.name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
     return out / SIDECAR
 
 

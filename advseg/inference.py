@@ -6,6 +6,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -50,8 +51,13 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
 class ExportedNetwork:
     """An exported generator (ONNX Runtime, OpenVINO or TorchScript) behind one ``__call__``."""
 
-    def __init__(self, path: Path, fmt: str, threads: int | None = None):
+    def __init__(self, path: Path, fmt: str, threads: int | None = None, trust_torchscript: bool = False):
         self.path, self.format = path, fmt
+        if fmt == "torchscript" and not trust_torchscript:
+            # torch.jit.load runs the file's scripted code (a crafted __setstate__ can write any file).
+            raise CheckpointError(f"model={path}: a TorchScript export runs code when it is loaded; pass "
+                                  "trust_torchscript=true only for a file you made or trust, or export to onnx or "
+                                  "openvino (data, not code)")
         try:
             if fmt == "onnx":
                 import onnxruntime as ort
@@ -116,7 +122,8 @@ class Segmenter:
             raise ValueError(f"tta={tta!r}: must be one of {list(TTA_MODES)}")
         if (generator is None) == (network is None):
             raise ValueError("Segmenter needs exactly one of a generator and an exported network")
-        self.generator = generator.to(device).eval() if generator is not None else None
+        # NHWC: oneDNN's faster convolution kernels on CPU (about 15 % per frame at 128 x 128).
+        self.generator = generator.to(device, memory_format=torch.channels_last).eval() if generator is not None else None
         self.network = network
         self.letterbox, self.normalisation, self.threshold = letterbox, normalisation, float(threshold)
         self.crop, self.tta = crop, tta
@@ -141,9 +148,29 @@ class Segmenter:
                    phase=ckpt.get("advseg_phase"), tta=tta)
 
     @classmethod
+    def from_config(cls, cfg: Any, threads: int | None = None) -> "Segmenter":
+        """The one rule for the network a verb runs: exactly one of ``model`` (an export) and ``ckpt_path``
+        (a training checkpoint, never an export), with ``device``, ``threshold``, ``crop``, ``tta`` and
+        ``trust_torchscript`` from the same config."""
+        get = cfg.get
+        model, ckpt = get("model"), get("ckpt_path")
+        if bool(model) == bool(ckpt):
+            raise ValueError("give exactly one of ckpt_path=RUN/checkpoints/best.ckpt and model=EXPORT/model.json"
+                             + (f" (got both: ckpt_path={ckpt}, model={model})" if model else ""))
+        kw = dict(device=str(get("device", "cpu") or "cpu"), threshold=get("threshold"), crop=get("crop"),
+                  tta=str(get("tta", "none") or "none"))
+        if ckpt:
+            return cls.from_checkpoint(ckpt, **kw)
+        return cls.from_model(model, threads=threads, trust_torchscript=bool(get("trust_torchscript", False)), **kw)
+
+    @classmethod
     def from_model(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
-                   crop: str | None = None, threads: int | None = None, tta: str = "none") -> "Segmenter":
-        """A checkpoint (``.ckpt``) or an export: its folder, its ``model.json`` or the model file next to it."""
+                   crop: str | None = None, threads: int | None = None, tta: str = "none",
+                   trust_torchscript: bool = False, require_check: bool = True) -> "Segmenter":
+        """A checkpoint (``.ckpt``) or an export: its folder, its ``model.json`` or the model file next to it.
+
+        The export's ``"file"`` must lie inside the folder of its ``model.json`` (no absolute path, no
+        ``..``, no link out of it); a TorchScript export loads only with ``trust_torchscript``."""
         sidecar = export_sidecar(path)
         if sidecar is None:  # a checkpoint, or something the checkpoint loader names
             return cls.from_checkpoint(path, device, threshold, crop, tta)
@@ -151,13 +178,22 @@ class Segmenter:
             raise CheckpointError(f"model={path}: no model.json beside it (export with scripts/export.py)")
         try:
             spec = json.loads(sidecar.read_text())
-            fmt, file = spec["format"], sidecar.parent / spec["file"]
+            fmt, name = spec["format"], spec["file"]
             size, multiple = spec["image_size"], int(spec["multiple"])
+            if not isinstance(name, str) or not isinstance(fmt, str):
+                raise TypeError("format and file must be strings")
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
             raise CheckpointError(f"model={sidecar}: not an AdvSeg export description ({type(e).__name__}: {e})") from None
+        file = sidecar.parent / name
+        folder = sidecar.parent.resolve()
+        if Path(name).is_absolute() or ".." in Path(name).parts or not file.resolve().is_relative_to(folder):
+            raise CheckpointError(f"model={sidecar}: its file {name!r} must be inside {sidecar.parent}")
         if not file.is_file():
             raise CheckpointError(f"model={sidecar}: its model file {file} is missing")
-        net = ExportedNetwork(file, fmt, threads)
+        if require_check and not isinstance(spec.get("check"), dict):
+            raise CheckpointError(f"model={sidecar}: has no check against its checkpoint (an interrupted or foreign "
+                                  "export); export again with scripts/export.py")
+        net = ExportedNetwork(file, fmt, threads, trust_torchscript)
         want = tuple(int(v) for v in spec.get("input_shape", []))
         if net.input_shape is not None and all(isinstance(v, int) for v in net.input_shape) and net.input_shape != want:
             raise CheckpointError(f"model={file}: input {list(net.input_shape)} does not match {sidecar.name}'s "
@@ -191,7 +227,7 @@ class Segmenter:
             probs = [1.0 / (1.0 + np.exp(-self.network(v)[0, 0].astype(np.float32))) for v in views]
         else:
             batch = torch.cat([xt, xt.flip(-1)]) if self.tta == "flip" else xt
-            logits = self.generator(batch)
+            logits = self.generator(batch.contiguous(memory_format=torch.channels_last))
             self._sync()
             probs = list(torch.sigmoid(logits)[:, 0].float().cpu().numpy())
         prob = probs[0] if len(probs) == 1 else 0.5 * (probs[0] + probs[1][:, ::-1])

@@ -9,6 +9,7 @@ defaults:
 task_name: eval
 ckpt_path: null
 model: null          # an export (scripts/export.py: EXPORT/model.json) instead of a checkpoint
+trust_torchscript: false  # a TorchScript export (model=) runs code when loaded: true only for one you trust
 predictions_dir: null
 data:
   root: ???

@@ -12,6 +12,7 @@ source: sim          # sim: a simulated insertion with a misalignment event; fol
 folder: null         # a dataset folder (masks used unless ckpt_path is given)
 ckpt_path: null      # segment the frames with a trained model instead of using ground-truth masks
 model: null          # or with an export (scripts/export.py: EXPORT/model.json)
+trust_torchscript: false  # a TorchScript export (model=) runs code when loaded: true only for one you trust
 device: cpu
 tta: none             # flip: average the probabilities of each frame and its mirror image (2 passes)
 scenario:

@@ -10,6 +10,7 @@ defaults:
 task_name: predict
 ckpt_path: null           # a training checkpoint, or
 model: null               # an export (scripts/export.py: EXPORT/model.json)
+trust_torchscript: false  # a TorchScript export (model=) runs code when loaded: true only for one you trust
 src: ???
 format: video              # dicom | video | folder (PNG frames)
 pixel_spacing_mm: null     # [row_mm, col_mm]: required for video and folders (DICOM carries its own)

@@ -13,6 +13,7 @@ seed: 0
 segmentation: network # network: a model segments the transverse frames (the paper's way); ground_truth: masks + noise
 ckpt_path: null       # the model: a checkpoint; with neither this nor model=, make demo's best checkpoint (demo_ckpt)
 model: null           # or an export (scripts/export.py: EXPORT/model.json)
+trust_torchscript: false  # a TorchScript export (model=) runs code when loaded: true only for one you trust
 demo_ckpt: ${paths.root_dir}/outputs/quickstart/checkpoints/best.ckpt
 compare_ground_truth: true   # with a model: also ground-truth masks + noise on the same trials, side by side
 figures: true         # figures/trial_theta<T>_dp<P>.png: a 3-D view of the first trial of each cell

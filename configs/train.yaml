@@ -20,7 +20,9 @@ task_name: train
 run_name: ${generator.arch}
 seed: 42
 ckpt_path: null     # resume a killed run from its checkpoints/last.ckpt
+trust_run_config: false  # on a resume, let the run folder's config.yaml instantiate targets outside torch.optim, Lightning, advseg
 init_ckpt: null     # weights from another run (e.g. phase 2 from a phase-1 checkpoint)
+channels_last: true # NHWC generator and loss networks: about 10-20 % faster training steps on CPU
 monitor: val/iou
 monitor_mode: max
 checkpoint:

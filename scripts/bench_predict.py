@@ -1,12 +1,16 @@
-"""``scripts/predict.py`` end to end against a bare script doing the same job, side by side.
+"""``scripts/predict.py`` end to end on a recording, per backend, against a bare script doing the same job.
 
-Both are fresh processes on the same MP4 recording (simulated, with a needle) and the same
-checkpoint; both decode every frame, run the network, threshold and fit the needle line, and
-write one CSV row and one overlay frame per frame. The bare script is plain OpenCV + PyTorch +
-NumPy (no Hydra, no Lightning, no AdvSeg classes beyond loading the weights). Reported: wall time
-of each whole command (start-up included), its per-frame part, and the ratio.
+All are fresh processes on the same recording (by default the shared real Clarius recording,
+448 frames at 1080 x 860; a simulated MP4 when it is absent) and the same checkpoint. Each decodes
+every frame, runs the network, thresholds, fits the needle and writes one CSV row and one overlay
+frame per frame; ``predict.py`` also runs the misalignment monitor. Rows: ``predict.py`` with the
+checkpoint (PyTorch), and with its ONNX Runtime and OpenVINO exports (``scripts/export.py``), each
+with its masks' agreement with the checkpoint's on the recording's frames (mean IoU; frames where
+both are empty count as 1); the bare script is plain OpenCV + PyTorch + NumPy, one thread of work.
+Reported: frames per second of the frame loop, the whole command (start-up included), per-frame
+time. Target: >= 30 frames/s end to end.
 
-    python scripts/bench_predict.py [--ckpt CKPT] [--frames 60] [--size 657 671] [--threads 1]
+    python scripts/bench_predict.py [--ckpt CKPT] [--video MP4] [--threads 2] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -103,6 +107,10 @@ def tiny_checkpoint(work: Path) -> Path:
     return ckpt
 
 
+REAL = ROOT.parent / "shared" / "real" / "clarius_needle_raw.mp4"
+REAL_SPACING = 30.0 / 860  # the depth label: 3 cm over the frame's 860 rows (the imaging field fills the frame)
+
+
 def timed(cmd: list[str], env: dict) -> tuple[float, str]:
     t = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env, check=False)
@@ -111,64 +119,111 @@ def timed(cmd: list[str], env: dict) -> tuple[float, str]:
     return time.perf_counter() - t, proc.stdout
 
 
+def export(ckpt: Path, fmt: str, work: Path, env: dict) -> Path:
+    out = work / f"export_{fmt}"
+    if not (out / "model.json").is_file():
+        timed([sys.executable, "scripts/export.py", f"ckpt_path={ckpt}", f"format={fmt}", f"paths.output_dir={out}"], env)
+    return out / "model.json"
+
+
+def agreement(ckpt: Path, model: Path, video: Path, every: int = 4) -> dict:
+    """Mask IoU of an export against the checkpoint on every ``every``-th frame of the recording."""
+    from advseg.data.importers.sources import open_recording
+    from advseg.inference import Segmenter, mask_iou
+
+    ref, other = Segmenter.from_model(ckpt), Segmenter.from_model(model)
+    ious, diffs = [], []
+    for fr in open_recording(video, "video").frames():
+        if fr.index % every:
+            continue
+        a, b = ref.predict(fr.image), other.predict(fr.image)
+        ious.append(mask_iou(a.mask, b.mask))
+        diffs.append(float(np.abs(a.prob - b.prob).max()))
+    return {"frames": len(ious), "mean_iou": float(np.mean(ious)), "min_iou": float(np.min(ious)),
+            "max_prob_diff": float(np.max(diffs))}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ckpt", type=Path)
-    ap.add_argument("--frames", type=int, default=60)
-    ap.add_argument("--size", type=int, nargs=2, default=[657, 671])
-    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--video", type=Path, default=REAL if REAL.is_file() else None)
+    ap.add_argument("--frames", type=int, default=60, help="frames of the simulated recording (no --video)")
+    ap.add_argument("--size", type=int, nargs=2, default=[657, 671], help="its size (no --video)")
+    ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--backends", default="checkpoint,onnx,openvino")
     ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_predict")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
-    video = args.work / "recording.mp4"
-    if not video.exists():
-        make_video(video, args.frames, tuple(args.size))
-    ckpt = args.ckpt or tiny_checkpoint(args.work)
+    if args.video is None:
+        video, spacing, what = args.work / "recording.mp4", (0.0761, 0.0765), "simulated, needle visible"
+        if not video.exists():
+            make_video(video, args.frames, tuple(args.size))
+    else:
+        video, spacing = args.video, (REAL_SPACING, REAL_SPACING)
+        what = "the shared real Clarius recording" if args.video == REAL else str(args.video)
+    cap = cv2.VideoCapture(str(video))
+    shape = (int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)), int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)))
+    cap.release()
+    demo_model = ROOT / "outputs" / "quickstart" / "checkpoints" / "best.ckpt"  # make demo's, when there is one
+    ckpt = args.ckpt or (demo_model if demo_model.is_file() else tiny_checkpoint(args.work))
     env = {**os.environ, "NO_ALBUMENTATIONS_UPDATE": "1", "OMP_NUM_THREADS": str(args.threads),
            "MKL_NUM_THREADS": str(args.threads)}
     (args.work / "bare.py").write_text(BARE)
-    results = {"advseg": [], "bare": []}
-    for _ in range(args.repeats):  # interleaved, so drift hits both alike
-        out = args.work / "pred"
-        wall, _ = timed([sys.executable, "scripts/predict.py", f"ckpt_path={ckpt}", f"src={video}", "format=video",
-                         "pixel_spacing_mm=[0.0761,0.0765]", f"paths.output_dir={out}", "overwrite=true"], env)
-        summ = json.loads((out / "summary.json").read_text())
-        results["advseg"].append({"wall_s": wall, "frames_s": summ["wall_s"], "n": summ["n_frames"]})
+    backends = args.backends.split(",")
+    models = {b: (ckpt if b == "checkpoint" else export(ckpt, b, args.work, env)) for b in backends}
+    agree = {b: agreement(ckpt, m, video) for b, m in models.items() if b != "checkpoint"}
+    results: dict[str, list] = {b: [] for b in backends} | {"bare": []}
+    for _ in range(args.repeats):  # interleaved, so drift hits every row alike
+        for b, m in models.items():
+            out = args.work / f"pred_{b}"
+            key = "ckpt_path" if b == "checkpoint" else "model"
+            wall, _ = timed([sys.executable, "scripts/predict.py", f"{key}={m}", f"src={video}", "format=video",
+                             f"pixel_spacing_mm=[{spacing[0]},{spacing[1]}]", f"paths.output_dir={out}",
+                             "overwrite=true"], env)
+            summ = json.loads((out / "summary.json").read_text())
+            results[b].append({"wall_s": wall, "frames_s": summ["wall_s"], "n": summ["n_frames"]})
         wall, stdout = timed([sys.executable, str(args.work / "bare.py"), str(ckpt), str(video), str(args.work),
                               str(args.threads)], env)
         line = [ln for ln in stdout.splitlines() if ln.startswith("FRAMES_S")][0].split()
         results["bare"].append({"wall_s": wall, "frames_s": float(line[1]), "n": int(line[3])})
     med = {k: {m: float(np.median([r[m] for r in v])) for m in ("wall_s", "frames_s")} for k, v in results.items()}
-    from advseg.training.meta import git_commit, hardware
+    from advseg.report.benchmark import md_table, write_report
+    from advseg.training.meta import describe_hardware, git_commit, hardware
 
-    report = {"runs": results, "median": med, "frames": results["advseg"][0]["n"], "size": args.size,
-              "threads": args.threads, "commit": git_commit(), "hardware": hardware(), "ckpt": str(ckpt)}
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "predict.json").write_text(json.dumps(report, indent=1))
-    n = report["frames"]
-    a, b = med["advseg"], med["bare"]
+    n = results["bare"][0]["n"]
+    report = {"runs": results, "median": med, "frames": n, "video": str(video), "shape": list(shape),
+              "threads": args.threads, "agreement": agree, "commit": git_commit(), "hardware": hardware(),
+              "ckpt": str(ckpt), "target_fps": 30}
+    labels = {"checkpoint": "`predict.py ckpt_path=` (PyTorch, checkpoint)", "onnx": "`predict.py model=` ONNX Runtime export",
+              "openvino": "`predict.py model=` OpenVINO export", "bare": "bare OpenCV + PyTorch script"}
+    rows = []
+    for k in [*backends, "bare"]:
+        a = med[k]
+        ag = agree.get(k)
+        rows.append([labels[k], f"{n / a['frames_s']:.1f}", f"{1000 * a['frames_s'] / n:.1f}", f"{a['wall_s']:.2f}",
+                     f"{n / a['wall_s']:.1f}", f"{ag['mean_iou']:.4f} (min {ag['min_iou']:.3f})" if ag else "reference"
+                     if k == "checkpoint" else "n/a"])
+    hw = report["hardware"]
     lines = [
-        "# predict.py end to end vs a bare script",
+        "# predict.py end to end on a recording", "",
+        f"Produced by `python scripts/bench_predict.py --threads {args.threads} --repeats {args.repeats} --backends "
+        f"{args.backends}` at commit `{report['commit']}`; CPU: {describe_hardware({**hw, 'cpu_threads': args.threads})}.",
         "",
-        f"Produced by `python scripts/bench_predict.py` at commit `{report['commit']}`; "
-        f"{report['hardware'].get('processor')}, {args.threads} thread(s), no GPU. A {n}-frame MP4 recording at "
-        f"{args.size[0]} x {args.size[1]} (simulated, needle visible), quickstart architecture (U-Net/resnet18 at "
-        f"128 x 128). Both commands decode, segment, fit the needle and write a CSV row and an overlay frame per "
-        f"frame; median of {args.repeats} interleaved runs.",
-        "",
-        "| command | whole command (s) | frame loop (s) | per frame (ms) |",
-        "|---|---|---|---|",
-        f"| `scripts/predict.py` | {a['wall_s']:.2f} | {a['frames_s']:.2f} | {1000 * a['frames_s'] / n:.1f} |",
-        f"| bare OpenCV + PyTorch script | {b['wall_s']:.2f} | {b['frames_s']:.2f} | {1000 * b['frames_s'] / n:.1f} |",
-        f"| ratio | {a['wall_s'] / b['wall_s']:.3f} | {a['frames_s'] / b['frames_s']:.3f} | |",
-        "",
-        "Target (issue #11): the whole pipeline at most 1.1x the bare network loop. The whole-command ratio "
-        "includes start-up (Hydra composition, imports, checkpoint loading).",
+        f"Recording: {what}, {n} frames at {shape[1]} x {shape[0]} px (H.264); checkpoint `{ckpt}` (U-Net/resnet18 at "
+        "128 x 128, the quickstart architecture). Every command decodes, segments, fits the needle and writes a CSV "
+        "row and an overlay frame per frame (predict.py also runs the misalignment monitor, decodes one frame ahead "
+        f"and encodes the overlay in a second thread); median of {args.repeats} interleaved runs. Agreement: mask IoU "
+        f"against the checkpoint on every 4th frame ({agree[next(iter(agree))]['frames'] if agree else 0} frames).", "",
+        *md_table(["command", "frames/s (frame loop)", "ms / frame", "whole command (s)", "frames/s (whole command)",
+                   "mask agreement with the checkpoint"], rows), "",
+        f"Target (issue #25): >= 30 frames/s end to end on 2 cores. The whole command includes start-up (imports, "
+        "Hydra, loading the model) and the monitor plot.",
     ]
-    (args.out / "predict.md").write_text("\n".join(lines) + "\n")
+    md = write_report(args.out, "predict", "\n".join(lines), report)
     print("\n".join(lines))
+    print(f"wrote {md}")
 
 
 if __name__ == "__main__":

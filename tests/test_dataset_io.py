@@ -33,6 +33,16 @@ def test_same_seed_same_bytes_and_other_seed_differs(tmp_path):
     assert da["images/s0000_f0000.png"] != dc["images/s0000_f0000.png"]
 
 
+def test_worker_processes_write_the_same_bytes_as_one_process(tmp_path):
+    """Sweeps rendered in two spawned processes (simulated and composite ones) give the serial dataset."""
+    kw = dict(n_sweeps=5, frames_per_sweep=3, image_size=(64, 72), mode="both", composite_fraction=0.4, seed=5)
+    serial = _digest(simulate_dataset(tmp_path / "serial", SimConfig(), workers=1, **kw))
+    parallel = _digest(simulate_dataset(tmp_path / "parallel", SimConfig(), workers=2, **kw))
+    assert len(serial) == 2 * 15 + 2 and serial == parallel
+    modes = {r["mode"] for r in read_manifest(tmp_path / "parallel")}
+    assert modes == {"composite", "insertion", "transverse"}
+
+
 def test_format_manifest_and_spacing(sim_dataset):
     info = json.loads((sim_dataset / "dataset.json").read_text())
     assert info["pixel_spacing_mm"] == pytest.approx([50.0 / 128, 51.3 / 128])

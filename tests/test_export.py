@@ -31,7 +31,8 @@ def test_export_agrees_with_the_checkpoint(exports, fmt):
     ckpt, paths = exports
     spec = json.loads(paths[fmt].read_text())
     assert spec["format"] == fmt and spec["check"]["max_abs_prob_diff"] < 1e-3 and spec["input_shape"] == [64, 64]
-    eager, exported = Segmenter.from_checkpoint(ckpt, threshold=0.3), Segmenter.from_model(paths[fmt], threshold=0.3)
+    eager = Segmenter.from_checkpoint(ckpt, threshold=0.3)
+    exported = Segmenter.from_model(paths[fmt], threshold=0.3, trust_torchscript=fmt == "torchscript")
     assert exported.network is not None and exported.generator is None
     spacing = (0.08, 0.08)
     for img in sample_frames((120, 130), n=4, seed=3):
@@ -128,3 +129,60 @@ def test_reposition_runs_with_an_exported_model_as_with_its_checkpoint(exports, 
     with pytest.raises(ValueError, match="not both"):
         run_reposition(compose_cfg("reposition", common + [f"ckpt_path={ckpt}", f"model={paths['onnx']}",
                                                          f"paths.output_dir={tmp_path / 'c'}"]))
+
+
+def _copy_export(src: Path, dst: Path, **changes) -> Path:
+    dst.mkdir()
+    for f in src.iterdir():
+        (dst / f.name).write_bytes(f.read_bytes())
+    spec = json.loads((src / "model.json").read_text())
+    spec.update(changes)
+    for k in [k for k, v in changes.items() if v is None]:
+        del spec[k]
+    (dst / "model.json").write_text(json.dumps(spec))
+    return dst / "model.json"
+
+
+def test_model_files_are_data_a_torchscript_export_needs_trust(exports, tmp_path):
+    """TorchScript runs code when loaded: refused unless trusted; ckpt_path= never loads an export."""
+    ckpt, paths = exports
+    ts = paths["torchscript"]
+    with pytest.raises(CheckpointError, match="trust_torchscript=true"):
+        Segmenter.from_model(ts)
+    assert Segmenter.from_model(ts, trust_torchscript=True).network.format == "torchscript"
+    assert Segmenter.from_config({"model": str(ts), "trust_torchscript": True}).network is not None
+    with pytest.raises(CheckpointError, match="trust_torchscript"):
+        Segmenter.from_config({"model": str(ts)})
+    with pytest.raises(CheckpointError):  # a .pt given as a checkpoint is read as one (and is not one), never run
+        Segmenter.from_config({"ckpt_path": str(ts.parent / "model.pt")})
+    with pytest.raises(ValueError, match="exactly one of"):
+        Segmenter.from_config({"model": str(paths["onnx"]), "ckpt_path": str(ckpt)})
+
+
+@pytest.mark.parametrize("file", ["/etc/hostname", "../onnx/model.onnx", "link.onnx"])
+def test_an_exports_file_must_lie_inside_its_folder(exports, tmp_path, file):
+    _, paths = exports
+    mj = _copy_export(paths["onnx"].parent, tmp_path / "exp", file=file)
+    (tmp_path / "exp" / "link.onnx").symlink_to(paths["onnx"].parent / "model.onnx")  # a link out of the folder
+    with pytest.raises(CheckpointError, match="must be inside"):
+        Segmenter.from_model(mj)
+
+
+def test_an_export_without_its_check_is_refused_and_a_killed_export_leaves_nothing(exports, tmp_path):
+    ckpt, paths = exports
+    mj = _copy_export(paths["onnx"].parent, tmp_path / "unchecked", check=None)
+    with pytest.raises(CheckpointError, match="no check against its checkpoint"):
+        Segmenter.from_model(mj)
+    # an export that fails its check (here: a tolerance no export meets) writes nothing into the folder
+    import advseg.export as export
+
+    out = tmp_path / "fails"
+    saved = dict(export.TOLERANCE)
+    export.TOLERANCE[False] = -1.0
+    try:
+        with pytest.raises(export.ExportError, match="nothing was written"):
+            export_model(ckpt, "onnx", out)
+    finally:
+        export.TOLERANCE.update(saved)
+    assert list(out.iterdir()) == []
+    assert json.loads(export_model(ckpt, "onnx", out).read_text())["check"]["frames"] == 4  # and a rerun works

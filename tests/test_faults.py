@@ -349,3 +349,65 @@ def test_dataset_errors_name_the_file():
         from advseg.data.format import require_dataset
 
         require_dataset(Path("/nonexistent/advseg"))
+
+
+# -- predict.py keeps or removes its outputs as one --------------------------------------------
+def test_predict_refuses_a_frame_size_change_and_leaves_the_folder_as_it_was(tmp_path, tiny_run, sim_dataset):
+    """A folder whose frames change size mid-stream: one line naming the frame, exit 2, no partial files."""
+    import cv2
+
+    src = tmp_path / "frames"
+    src.mkdir()
+    names = sorted(p.name for p in (sim_dataset / "images").iterdir())[:4]
+    for i, name in enumerate(names):
+        img = cv2.imread(str(sim_dataset / "images" / name), cv2.IMREAD_UNCHANGED)
+        cv2.imwrite(str(src / name), img if i < 2 else cv2.resize(img, (96, 96)))
+    out = tmp_path / "pred"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine\n")
+    before = checksums(out)
+    proc = run("predict", f"ckpt_path={tiny_run / 'checkpoints' / 'last.ckpt'}", f"src={src}", "format=folder",
+               "pixel_spacing_mm=[0.3,0.3]", f"paths.output_dir={out}")
+    assert_one_line(proc, f"src={src}", "frame 2", "96 x 96")
+    assert checksums(out) == before  # no needle.csv, no overlay, no staged leftovers
+    proc = run("predict", f"ckpt_path={tiny_run / 'checkpoints' / 'last.ckpt'}", f"src={src}", "format=folder",
+               "pixel_spacing_mm=[0.3,0.3]", f"paths.output_dir={out}", "video=false")
+    assert proc.returncode == 0, proc.stderr[-2000:]  # without a video the sizes may differ
+    assert (out / "needle.csv").read_text().count("\n") == 1 + 4
+
+
+def test_a_run_folders_config_runs_no_code_on_resume(tmp_path, tiny_run):
+    """A config.yaml naming shutil.copyfile as a callback: refused before anything is built; no marker file."""
+    import yaml
+
+    run_dir = tmp_path / "sent_to_me"
+    shutil.copytree(tiny_run, run_dir)
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    marker = tmp_path / "marker"
+    cfg.setdefault("callbacks", {})["evil"] = {"_target_": "shutil.copyfile", "src": str(run_dir / "config.yaml"),
+                                               "dst": str(marker)}
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg))
+    before = checksums(run_dir)
+    proc = run("train", f"ckpt_path={run_dir / 'checkpoints' / 'last.ckpt'}", f"paths.output_dir={run_dir}")
+    assert_one_line(proc, "callbacks.evil._target_=shutil.copyfile", "trust_run_config=true")
+    assert not marker.exists() and checksums(run_dir) == before
+
+
+def test_one_run_folder_has_one_writer_and_a_stale_lock_is_taken_over(tmp_path, sim_dataset):
+    """A live writer's .lock refuses a second train.py (exit 2, nothing written); a crashed writer's does not."""
+    import socket
+
+    out = tmp_path / "run"
+    out.mkdir()
+    live = {"pid": os.getpid(), "host": socket.gethostname()}  # this test process: alive
+    (out / ".lock").write_text(json.dumps(live))
+    before = checksums(out)
+    args = tiny_train_overrides(out, sim_dataset) + ["debug=fast"]
+    proc = run("train", *args)
+    assert_one_line(proc, f"paths.output_dir={out}", f"pid {os.getpid()}")
+    assert checksums(out) == before
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (out / ".lock").write_text(json.dumps({"pid": int(dead.stdout), "host": socket.gethostname()}))
+    proc = run("train", *args)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (out / "metrics.json").is_file() and not (out / ".lock").exists()

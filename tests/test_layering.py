@@ -11,11 +11,11 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "advseg"
 # Lowest first. A module may import its own package and any lower layer, never a higher one.
 LAYERS = [
-    {"config", "transforms", "geometry", "stats", "jsonio", "checkpoint"},
+    {"config", "transforms", "geometry", "stats", "jsonio", "checkpoint", "streaming"},
     {"data", "metrics", "models", "losses", "report"},
     {"sim", "needle"},
     {"inference", "training", "robot"},
-    {"evaluation", "explain", "tune", "export"},
+    {"evaluation", "explain", "tune", "export", "prediction"},
     {"cli"},
 ]
 LAYER_OF = {name: i for i, names in enumerate(LAYERS) for name in names}

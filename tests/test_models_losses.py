@@ -203,6 +203,33 @@ def test_contextual_loss_on_vgg_features_and_gradient():
         assert all(not p.requires_grad for p in L.features.parameters())
 
 
+def test_contextual_downsample_area_pools_both_masks_before_the_features():
+    """downsample=2: the features see 2x2 means of the probabilities and of the truth (a 1-px needle stays, at 0.5)."""
+    seen = []
+
+    class Record(torch.nn.Module):
+        def forward(self, m):
+            seen.append(m.detach().clone())
+            return [m.expand(-1, 3, -1, -1)]
+
+    y = torch.zeros(1, 1, 8, 8)
+    y[0, 0, :, 3] = 1.0  # a one-pixel-wide line
+    logits = torch.full((1, 1, 8, 8), -30.0)
+    L = ContextualLoss(features=Record(), downsample=2)
+    L(logits, y)
+    pred_in, true_in = seen
+    assert pred_in.shape == true_in.shape == (1, 1, 4, 4)
+    assert torch.allclose(true_in[0, 0, :, 1], torch.full((4,), 0.5)) and float(true_in.sum()) == 2.0
+    assert torch.allclose(pred_in, torch.sigmoid(logits)[..., ::2, ::2], atol=1e-12)
+    full = ContextualLoss(features=Record())
+    seen.clear()
+    full(logits, y)
+    assert seen[1].shape == (1, 1, 8, 8) and torch.equal(seen[1], y)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="contextual.downsample"):
+            ContextualLoss(features=Record(), downsample=bad)
+
+
 def test_vgg_weights_missing_says_where_to_put_them(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"vgg_weights=null"):
         VGGFeatures(["relu5_4"], str(tmp_path / "vgg.pth"))

@@ -152,3 +152,24 @@ def test_datamodule_refuses_a_broken_dataset(sim_dataset, tmp_path):
     first.unlink()
     with pytest.raises(DatasetError, match="image without a mask"):
         NeedleDataModule(bad).setup("fit")
+
+
+def test_epoch_samples_walk_a_stream_of_permutations():
+    """epoch_samples=N: each epoch is the next N items; every frame once before any repeats; seeded."""
+    from advseg.data.datamodule import EpochSampler
+
+    n, k = 10, 4
+    s = EpochSampler(n, seed=3, samples=k)
+    epochs = []
+    for e in range(5):  # 20 draws = two whole passes over 10 frames
+        s.set_epoch(e)
+        keys = list(s)
+        assert len(keys) == len(s) == k and all(key // n == e for key in keys)  # the epoch stays in the key
+        epochs.append([key % n for key in keys])
+    flat = [i for ep in epochs for i in ep]
+    assert sorted(flat[:10]) == list(range(10)) and sorted(flat[10:]) == list(range(10))
+    assert flat[:10] != flat[10:]  # a new permutation each pass
+    again = EpochSampler(n, seed=3, samples=k)
+    again.set_epoch(2)
+    assert [key % n for key in again] == epochs[2]
+    assert len(EpochSampler(n, seed=3, shuffle=False, samples=k)) == n  # validation ignores it

@@ -166,3 +166,41 @@ def test_validation_loss_is_computed_when_monitored(sim_dataset, tmp_path):
     m = _metrics(out)
     assert m["final"]["loss"] is not None and m["final"]["loss"] > 0 and best == pytest.approx(
         m["best_per_phase"]["adversarial"]["value"])
+
+
+def test_each_epoch_prints_one_progress_line_into_a_non_terminal_log(sim_dataset, tmp_path):
+    """stdout redirected to a file (no terminal): one readable line per epoch there and in train.log."""
+    import re
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    log = tmp_path / "stdout.log"
+    args = [a for a in tiny_train_overrides(out, sim_dataset) if not a.startswith("trainer.enable_progress_bar")]
+    args += ["phases.supervised_epochs=2", "phases.adversarial_epochs=1", "trainer.limit_train_batches=2",
+             "trainer.limit_val_batches=1", "logger=none"]
+    with log.open("w") as f:
+        proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "train.py"), *args], stdout=f,
+                              stderr=subprocess.STDOUT, cwd=tmp_path, env={**__import__("os").environ,
+                                                                           "NO_ALBUMENTATIONS_UPDATE": "1"})
+    text = log.read_text()
+    assert proc.returncode == 0, text[-2000:]
+    pattern = (r"epoch (\d)/3 (supervised|adversarial)  loss \d+\.\d{4}  val/iou \d\.\d{3} \(best \d\.\d{3} @\d\)  "
+               r"\d+\.\d s  elapsed \d+:\d\d  left ~\d+:\d\d")
+    found = re.findall(pattern, text)
+    assert [(int(e), p) for e, p in found] == [(1, "supervised"), (2, "supervised"), (3, "adversarial")]
+    assert "left ~0:00" in text.splitlines()[[i for i, l in enumerate(text.splitlines()) if "epoch 3/3" in l][0]]
+    kept = (out / "train.log").read_text().splitlines()
+    assert len(kept) == 3 and all(re.search(pattern, line) for line in kept)
+
+
+def test_time_left_uses_each_phases_own_epoch_time():
+    from advseg.training.progress import clock, remaining_seconds
+
+    phases = {"supervised": 4, "adversarial": 2}
+    # 2 of 4 phase-1 epochs at 10 and 20 s: 2 more at 15 s, and phase 2 (not begun) at the mean so far
+    assert remaining_seconds({"supervised": [10.0, 20.0]}, phases, {"supervised": 2}) == pytest.approx(2 * 15 + 2 * 15)
+    # phase 2 begun at 40 s an epoch: its own mean counts for its last epoch
+    assert remaining_seconds({"supervised": [10.0] * 4, "adversarial": [40.0]}, phases,
+                             {"supervised": 4, "adversarial": 1}) == pytest.approx(40.0)
+    assert clock(0) == "0:00" and clock(125.4) == "2:05" and clock(3725) == "1:02:05"

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 from omegaconf import DictConfig
 
 from ..config import compose_config, select, to_dict
 from ..evaluation import evaluate
+from ..jsonio import write_json
 from ..sim import SimConfig
+from ..training.progress import clock
 from ..training.run import ensure_data, train
 
 
@@ -23,10 +26,15 @@ def _fmt(summary: dict, key: str, unit: str = "") -> str:
 
 def demo(cfg: DictConfig) -> dict:
     out = Path(cfg.paths.output_dir)
+    stages: dict[str, float] = {}
+    t0 = time.perf_counter()
     if (out / "metrics.json").is_file() and not cfg.get("ckpt_path"):
         print(f"{out} holds a finished run: scoring its best checkpoint again")
     else:
+        ensure_data(to_dict(cfg.data), to_dict(cfg.sim))  # timed on its own; train() then finds the data
+        stages["simulate_train_data_s"] = time.perf_counter() - t0
         train(cfg)
+        stages["train_s"] = time.perf_counter() - t0 - stages["simulate_train_data_s"]
     spec, held = to_dict(cfg.data.simulate), to_dict(cfg.heldout)
     size = list(spec["image_size"])
     frac = float(spec.get("composite_fraction", 0.0))
@@ -36,11 +44,16 @@ def demo(cfg: DictConfig) -> dict:
     sim = SimConfig.from_dict(to_dict(cfg.sim))
     sim.background.split = "held_out"
     # The training data's rule: simulated when missing, refused when made with other settings.
+    t1 = time.perf_counter()
     ensure_data({"root": str(root), "source": "sim", "simulate": {**spec, **held, "image_size": size}}, sim.to_dict())
+    stages["simulate_heldout_s"] = time.perf_counter() - t1
     best = out / "checkpoints" / "best.ckpt"
     ev_dir = out / "eval_heldout"
+    t1 = time.perf_counter()
     summary = evaluate(compose_config("eval", [f"ckpt_path={best}", f"data.root={root}", f"paths.output_dir={ev_dir}",
                                                f"n_overlays={int(held['n_overlays'])}"]))
+    stages["evaluate_s"] = time.perf_counter() - t1
+    stages["total_s"] = time.perf_counter() - t0
     lines = [
         "",
         "== AdvSeg demo ==",
@@ -56,6 +69,10 @@ def demo(cfg: DictConfig) -> dict:
         f"per-frame results:     {ev_dir}/per_image.csv, overlays in {ev_dir}/overlays",
         f"training curves:       tensorboard --logdir {out}/tensorboard",
         f"your own data:         python scripts/eval.py ckpt_path={best} data.root=DIR paths.output_dir=OUT",
+        "time:                  " + ", ".join(f"{k[:-2].replace('_', ' ')} {clock(v)}" for k, v in stages.items()
+                                               if k != "total_s"),
+        f"total time:            {clock(stages['total_s'])}",
     ]
+    write_json(out / "demo_summary.json", {"heldout": summary, "stages": stages, "heldout_root": str(root)})
     print("\n".join(lines))
     return summary

@@ -47,8 +47,7 @@ def run_monitor(cfg: DictConfig) -> dict:
     if cfg.get("ckpt_path") or cfg.get("model"):
         from ..inference import Segmenter
 
-        segmenter = Segmenter.from_model(cfg.get("model") or cfg.ckpt_path, device=str(cfg.get("device", "cpu")),
-                                         tta=str(cfg.get("tta", "none")))
+        segmenter = Segmenter.from_config(cfg)
     frames = _frames_from_sim(cfg) if cfg.source == "sim" else _frames_from_folder(cfg)
     mon = None
     rows = []

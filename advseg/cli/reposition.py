@@ -199,7 +199,8 @@ def run_reposition(cfg: DictConfig) -> dict:
     if source is not None:
         from ..inference import Segmenter
 
-        seg = Segmenter.from_model(source, device=str(cfg.get("device", "cpu")), tta=str(cfg.get("tta", "none")))
+        seg = Segmenter.from_config({**{k: cfg.get(k) for k in ("device", "tta", "trust_torchscript")},
+                                     ("model" if cfg.get("model") else "ckpt_path"): source})
 
         def segment(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             pred = seg.predict(image)

@@ -58,10 +58,16 @@ class EpochSampler(Sampler[int]):
     Encoding the epoch in the key lets the dataset seed augmentation per (epoch, item) even inside
     persistent worker processes. Under torch.distributed each rank takes every world-size-th item
     of the same permutation (padded to equal length).
+
+    ``samples`` (shuffled only): an epoch is the next ``samples`` items of an endless stream of
+    permutations (one per pass, seeded by (seed, pass)), so every frame is drawn once before any
+    is drawn again, and an epoch's length no longer grows with the dataset (nnU-Net's fixed
+    iterations per epoch).
     """
 
-    def __init__(self, n: int, seed: int = 0, shuffle: bool = True):
+    def __init__(self, n: int, seed: int = 0, shuffle: bool = True, samples: int | None = None):
         self.n, self.seed, self.shuffle, self.epoch = int(n), int(seed), shuffle, 0
+        self.samples = int(samples) if samples is not None and shuffle else None
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -75,19 +81,29 @@ class EpochSampler(Sampler[int]):
     def _order(self) -> np.ndarray:
         if not self.shuffle:
             return np.arange(self.n)
-        return np.random.default_rng([self.seed, self.epoch]).permutation(self.n)
+        if self.samples is None:
+            return np.random.default_rng([self.seed, self.epoch]).permutation(self.n)
+        start = self.epoch * self.samples
+        passes = range(start // self.n, (start + self.samples - 1) // self.n + 1)
+        stream = np.concatenate([np.random.default_rng([self.seed, 1 << 20, p]).permutation(self.n) for p in passes])
+        first = passes[0] * self.n
+        return stream[start - first:start - first + self.samples]
+
+    @property
+    def per_epoch(self) -> int:
+        return self.n if self.samples is None else self.samples
 
     def __iter__(self):
         rank, world = self._shard()
         order = self._order()
         if world > 1:
-            total = -(-self.n // world) * world
+            total = -(-self.per_epoch // world) * world
             order = np.resize(order, total)[rank::world]
         return iter((self.epoch * self.n + order).tolist())
 
     def __len__(self) -> int:
         rank, world = self._shard()
-        return -(-self.n // world) if world > 1 else self.n
+        return -(-self.per_epoch // world) if world > 1 else self.per_epoch
 
 
 class NeedleDataset(Dataset):
@@ -171,8 +187,14 @@ class NeedleDataModule(pl.LightningDataModule):
         test_root: str | Path | None = None,
         check: bool = True,
         crop: str = "none",
+        epoch_samples: int | None = None,
     ):
         super().__init__()
+        if epoch_samples is not None and (isinstance(epoch_samples, bool) or not isinstance(epoch_samples, int)
+                                          or epoch_samples < 1):
+            raise ValueError(f"data.epoch_samples={epoch_samples!r}: must be null (every training frame each epoch) "
+                             "or a whole number of frames >= 1")
+        self.epoch_samples = epoch_samples
         self.root = Path(root)
         self.test_root = Path(test_root) if test_root else None
         self.letterbox = Letterbox(tuple(image_size) if image_size else None, multiple)
@@ -218,7 +240,8 @@ class NeedleDataModule(pl.LightningDataModule):
 
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
         ds = self.datasets[split]
-        sampler = EpochSampler(len(ds), self.seed, shuffle)
+        samples = self.epoch_samples if split == "train" else None
+        sampler = EpochSampler(len(ds), self.seed, shuffle, samples)
         # A last training batch of one breaks BatchNorm in training mode (e.g. DeepLabV3+'s pooling branch).
         drop_last = split == "train" and len(sampler) > 1 and len(sampler) % self.batch_size == 1
         return DataLoader(

@@ -120,9 +120,7 @@ def evaluate(cfg: DictConfig) -> dict:
     if ckpt:
         from ..inference import Segmenter
 
-        segmenter = Segmenter.from_model(ckpt, device=str(cfg.get("device", "cpu")),
-                                         threshold=cfg.get("threshold"), crop=cfg.get("crop"),
-                                         tta=str(cfg.get("tta", "none")))
+        segmenter = Segmenter.from_config(cfg)
     else:
         preds = list_stems(Path(pred_dir))
         missing = [i for i in ids if i not in preds]

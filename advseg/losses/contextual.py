@@ -1,6 +1,7 @@
 """Contextual losses on VGG19 features of masks (paper Eq. 2, and Mechrez's CX loss).
 
-Masks are sigmoid probabilities (or the ground truth) replicated to three channels and
+Masks are sigmoid probabilities (or the ground truth), optionally area-pooled by ``downsample``
+(the VGG features cost most of a CPU training step at full size), replicated to three channels and
 ImageNet-normalised. Two variants:
 - ``cosine``: the paper's Eq. (2), ``1 - cos(VGG19(Y), VGG19(Y_hat))`` on flattened feature maps;
 - ``cx``: Mechrez et al. 2018, which the paper's published code actually used (relu5_4, h = 0.8).
@@ -120,21 +121,28 @@ class ContextualLoss(nn.Module):
         vgg_weights: str | None = "imagenet",
         band_width: float = 0.8,
         features: nn.Module | None = None,
+        downsample: int = 1,
     ):
         super().__init__()
         if variant not in ("cosine", "cx"):
             raise ValueError(f"loss.terms.contextual.variant must be 'cosine' or 'cx', got '{variant}'")
-        self.variant, self.band_width = variant, float(band_width)
+        if isinstance(downsample, bool) or not isinstance(downsample, int) or downsample < 1:
+            raise ValueError(f"loss.terms.contextual.downsample must be an integer >= 1, got {downsample!r}")
+        self.variant, self.band_width, self.downsample = variant, float(band_width), downsample
         self.features = features if features is not None else VGGFeatures(layers, vgg_weights)
 
     @property
     def weights_source(self) -> str:
         return getattr(self.features, "weights_source", "custom")
 
+    def _pool(self, mask: torch.Tensor) -> torch.Tensor:
+        # Area pooling keeps a thin needle as soft values; VGG's cost falls with the square of the factor.
+        return F.avg_pool2d(mask, self.downsample) if self.downsample > 1 else mask
+
     def forward(self, logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        fx = self.features(torch.sigmoid(logits))
+        fx = self.features(self._pool(torch.sigmoid(logits)))
         with torch.no_grad():
-            fy = self.features(target.float())
+            fy = self.features(self._pool(target.float()))
         if self.variant == "cosine":
             terms = [cosine_contextual(a, b) for a, b in zip(fx, fy)]
         else:

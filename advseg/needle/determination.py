@@ -61,7 +61,10 @@ def find_needle(mask: np.ndarray, spacing: tuple[float, float] = (1.0, 1.0), cfg
         raise ValueError(f"mask must be 2-D, got shape {mask.shape}")
     if not m.any():
         return None
-    n_labels, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    # Components are labelled inside the mask's bounding box only (the same components, a fraction
+    # of the pixels on a full-resolution frame); ox, oy put them back into frame coordinates.
+    ox, oy, bw_all, bh_all = cv2.boundingRect(m)
+    n_labels, labels, stats, _ = cv2.connectedComponentsWithStats(m[oy:oy + bh_all, ox:ox + bw_all], connectivity=8)
     sy, sx = spacing
     parts = []
     for lab in range(1, n_labels):
@@ -70,7 +73,7 @@ def find_needle(mask: np.ndarray, spacing: tuple[float, float] = (1.0, 1.0), cfg
         x0, y0 = stats[lab, cv2.CC_STAT_LEFT], stats[lab, cv2.CC_STAT_TOP]
         bw, bh = stats[lab, cv2.CC_STAT_WIDTH], stats[lab, cv2.CC_STAT_HEIGHT]
         rows, cols = np.nonzero(labels[y0 : y0 + bh, x0 : x0 + bw] == lab)
-        rows, cols = rows + y0, cols + x0
+        rows, cols = rows + y0 + oy, cols + x0 + ox
         pts = np.column_stack([cols * sx, rows * sy])
         (_, _), (w, h), _ = cv2.minAreaRect(np.column_stack([cols, rows]).astype(np.float32))
         parts.append({"pts": pts, "rc": (rows, cols), "rect_area": (w + 1) * (h + 1) * sx * sy,

@@ -8,6 +8,7 @@ Insertion mode and transverse mode are two ways of choosing poses for the same r
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -113,6 +114,54 @@ def sweep_modes(mode: str, n_sweeps: int) -> list[str]:
     raise ValueError(f"mode must be one of insertion, transverse, both; got '{mode}'")
 
 
+@dataclass(frozen=True)
+class SweepTask:
+    """Everything that decides one sweep's frames: its index, kind, seed and (composites) backgrounds."""
+
+    index: int
+    mode: str
+    seed: np.random.SeedSequence
+    n_frames: int
+    backgrounds: tuple[int, ...] = ()  # composites: the background of each frame
+
+
+def _sweep_frames(task: SweepTask, cfg: SimConfig, renderer: Renderer, backgrounds: list) -> list[tuple[str, Frame]]:
+    rng = np.random.default_rng(task.seed)
+    sweep = f"s{task.index:04d}"
+    if task.mode == "composite":
+        out = []
+        for i, b in enumerate(task.backgrounds):
+            fr = composite_frame(backgrounds[b], cfg, rng, (renderer.grid.rows, renderer.grid.cols))
+            fr.record.update(sweep=sweep, frame=i, mode="composite")
+            out.append((f"{sweep}_f{i:04d}", fr))
+        return out
+    planner = plan_insertion if task.mode == "insertion" else plan_transverse
+    plan = planner(rng, cfg, sweep, task.n_frames)
+    return [(f"{sweep}_f{fr.record['frame']:04d}", fr) for fr in render_sweep(plan, renderer, rng)]
+
+
+_WORKER: tuple | None = None  # (cfg, renderer, backgrounds) of a simulation worker process
+
+
+def _init_worker(cfg_dict: dict, shape: tuple[int, int], with_backgrounds: bool) -> None:
+    global _WORKER
+    cfg = SimConfig.from_dict(cfg_dict)
+    _WORKER = (cfg, Renderer(cfg, *shape), load_backgrounds(cfg.background) if with_backgrounds else [])
+
+
+def _worker_sweep(task: SweepTask) -> list[tuple[str, Frame]]:
+    return _sweep_frames(task, *_WORKER)
+
+
+def default_workers(n_frames: int) -> int:
+    """Processes for a simulation: one per available core, but one for small jobs (start-up costs ~1 s)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    return 1 if n_frames < 64 else max(1, min(cores, 8))
+
+
 def simulate_dataset(
     out: str | Path,
     cfg: SimConfig,
@@ -124,11 +173,13 @@ def simulate_dataset(
     name: str = "advseg-sim",
     overwrite: bool = False,
     composite_fraction: float = 0.0,
+    workers: int | None = None,
 ) -> Path:
     """Write a dataset in the AdvSeg folder format; the same seed gives identical bytes.
 
     Each sweep draws from its own child of ``SeedSequence(seed)``, so sweep *k* does not depend on
-    how many sweeps are generated. A share ``composite_fraction`` of the sweeps (spread evenly) are
+    how many sweeps are generated, nor on how many ``workers`` processes render them (default: one
+    per core for 64 frames or more). A share ``composite_fraction`` of the sweeps (spread evenly) are
     composites: each of their frames is a different real background (``cfg.background``) with its
     own needle, and no background serves two sweeps while the library lasts. Files are written to
     a temporary folder and moved into place, so an interrupted run never leaves a half-written dataset.
@@ -148,24 +199,28 @@ def simulate_dataset(
     modes = ["composite" if c else next(pure) for c in composite]
     backgrounds = load_backgrounds(cfg.background) if any(composite) else []
     order = np.random.default_rng([seed, 1]).permutation(len(backgrounds)) if backgrounds else []
+    tasks, j = [], 0
+    for k, (m, child) in enumerate(zip(modes, children)):
+        picks: tuple[int, ...] = ()
+        if m == "composite":
+            picks = tuple(int(order[(j * frames_per_sweep + i) % len(backgrounds)]) for i in range(frames_per_sweep))
+            j += 1
+        tasks.append(SweepTask(k, m, child, frames_per_sweep, picks))
+    n_workers = default_workers(n_sweeps * frames_per_sweep) if workers is None else max(1, int(workers))
 
     def frames():
-        j = 0
-        for k, (m, child) in enumerate(zip(modes, children)):
-            rng = np.random.default_rng(child)
-            sweep = f"s{k:04d}"
-            if composite[k]:
-                for i in range(frames_per_sweep):
-                    bg = backgrounds[order[(j * frames_per_sweep + i) % len(backgrounds)]]
-                    fr = composite_frame(bg, cfg, rng, (rows, cols))
-                    fr.record.update(sweep=sweep, frame=i, mode="composite")
-                    yield f"{sweep}_f{i:04d}", fr
-                j += 1
-                continue
-            planner = plan_insertion if m == "insertion" else plan_transverse
-            plan = planner(rng, cfg, sweep, frames_per_sweep)
-            for fr in render_sweep(plan, renderer, rng):
-                yield f"{sweep}_f{fr.record['frame']:04d}", fr
+        if n_workers == 1 or n_sweeps == 1:
+            for task in tasks:
+                yield from _sweep_frames(task, cfg, renderer, backgrounds)
+            return
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn, not fork: the caller may hold OpenMP or OpenCV thread pools (a demo simulates after training).
+        with ProcessPoolExecutor(min(n_workers, n_sweeps), mp.get_context("spawn"), _init_worker,
+                                 (cfg.to_dict(), (rows, cols), bool(backgrounds))) as pool:
+            for part in pool.map(_worker_sweep, tasks):  # in sweep order: the same bytes as one process
+                yield from part
 
     info = {
         "name": name,
@@ -178,12 +233,12 @@ def simulate_dataset(
     return write_dataset(Path(out), frames(), info, overwrite=overwrite)
 
 
-def simulate_spec(root: str | Path, cfg: SimConfig, spec: dict) -> Path:
+def simulate_spec(root: str | Path, cfg: SimConfig, spec: dict, workers: int | None = None) -> Path:
     """``simulate_dataset`` from a ``data.simulate``-style mapping (n_sweeps, frames_per_sweep, ...)."""
     return simulate_dataset(root, cfg, n_sweeps=int(spec["n_sweeps"]), frames_per_sweep=int(spec["frames_per_sweep"]),
                             image_size=tuple(spec["image_size"]), seed=int(spec["seed"]),
                             mode=str(spec.get("mode", "insertion")),
-                            composite_fraction=float(spec.get("composite_fraction", 0.0) or 0.0))
+                            composite_fraction=float(spec.get("composite_fraction", 0.0) or 0.0), workers=workers)
 
 
 def plan_misalignment_event(

@@ -37,9 +37,43 @@ def git_commit(root: Path | None = None) -> str:
         return "unknown"
 
 
+SIMD_FLAGS = ("sse4_2", "avx", "fma", "avx2", "avx512f", "avx512bw", "avx512_vnni", "avx512_bf16", "avx_vnni",
+              "amx_bf16", "amx_int8")  # the ones that decide which CPU kernels torch, oneDNN and OpenVINO use
+
+
+def cpu_model() -> tuple[str, list[str]]:
+    """The CPU's model name (as ``lscpu`` prints it) and which of :data:`SIMD_FLAGS` it has (Linux; else empty)."""
+    name, flags = platform.processor() or platform.machine(), []
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return name, flags
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        if key.strip() == "model name" and value.strip():
+            name = value.strip()
+        elif key.strip() == "flags":
+            have = set(value.split())
+            flags = [f for f in SIMD_FLAGS if f in have]
+            break
+    return name, flags
+
+
 def hardware() -> dict[str, object]:
-    info: dict[str, object] = {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+    """The machine a timing was taken on: CPU model and SIMD flags, torch's threads and kernel level, GPUs."""
+    model, flags = cpu_model()
+    info: dict[str, object] = {"platform": platform.platform(), "processor": model, "cpu_flags": flags,
+                               "cpu_capability": torch.backends.cpu.get_cpu_capability(),
                                "cpu_threads": torch.get_num_threads(), "cuda": torch.cuda.is_available()}
     if torch.cuda.is_available():
         info["gpus"] = [torch.cuda.get_device_name(i) for i in range(torch.cuda.device_count())]
     return info
+
+
+def describe_hardware(hw: dict[str, object] | None = None) -> str:
+    """One line for a benchmark's header: ``AMD EPYC (avx2, avx512f, ...), torch kernels AVX512, 2 threads``."""
+    hw = hw or hardware()
+    flags = ", ".join(hw.get("cpu_flags") or []) or "flags unknown"
+    gpu = f"; GPU {', '.join(hw['gpus'])}" if hw.get("gpus") else "; no GPU"
+    return (f"{hw.get('processor')} ({flags}), torch CPU kernels {hw.get('cpu_capability')}, "
+            f"{hw.get('cpu_threads')} threads{gpu}")

@@ -58,9 +58,11 @@ class AdvSegModule(pl.LightningModule):
         preprocess: dict[str, Any] | None = None,
         scheduler: dict[str, Any] | None = None,
         monitor: str = "val/iou",
+        channels_last: bool = False,
     ):
         """``preprocess`` (image_size, multiple, normalisation) is stored so that a checkpoint alone
-        is enough for inference (:meth:`advseg.inference.Segmenter.from_checkpoint`)."""
+        is enough for inference (:meth:`advseg.inference.Segmenter.from_checkpoint`). ``channels_last``
+        runs the generator and the loss networks in NHWC layout (faster oneDNN convolutions on CPU)."""
         super().__init__()
         self.save_hyperparameters()
         self.automatic_optimization = False
@@ -71,6 +73,10 @@ class AdvSegModule(pl.LightningModule):
         self.real_blur_px = float(disc.pop("real_blur_px", 0.0))
         self.discriminator = Discriminator(**disc)
         self.seg_loss = SegmentationLoss(loss["terms"])
+        self.memory_format = torch.channels_last if channels_last else torch.contiguous_format
+        if channels_last:
+            self.generator.to(memory_format=self.memory_format)
+            self.seg_loss.to(memory_format=self.memory_format)
         self.lambda_adv = self.seg_loss.adversarial_weight
         self.supervised_epochs = int(phases.get("supervised_epochs", 40))
         self.adversarial_epochs = int(phases.get("adversarial_epochs", 40))
@@ -99,6 +105,9 @@ class AdvSegModule(pl.LightningModule):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.generator(x)
+
+    def _inputs(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        return batch["image"].contiguous(memory_format=self.memory_format), batch["mask"]
 
     def _d(self, mask: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
         return self.discriminator(mask, image if self.discriminator.conditional else None)
@@ -159,7 +168,7 @@ class AdvSegModule(pl.LightningModule):
                 sched.step()
 
     def training_step(self, batch: dict, batch_idx: int) -> None:
-        x, y = batch["image"], batch["mask"]
+        x, y = self._inputs(batch)
         opt_sup, opt_g, opt_d = self.optimizers()
         n = x.shape[0]
         if self.phase == self.SUPERVISED:
@@ -224,7 +233,7 @@ class AdvSegModule(pl.LightningModule):
         self._overlays = []
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
-        x, y = batch["image"], batch["mask"]
+        x, y = self._inputs(batch)
         logits = self.generator(x)
         if self.val_loss:
             total, _ = self.seg_loss(logits, y)

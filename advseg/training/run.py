@@ -11,6 +11,7 @@ import json
 import logging
 import os
 import time
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -28,13 +29,15 @@ from ..jsonio import read_json_or_none, write_json
 from ..models import check_input_size
 from ..sim import SimConfig, simulate_spec
 from .callbacks import PhaseBest, RunSummary
+from .lock import check_free, run_folder_lock
+from .progress import EpochProgress
 from .meta import git_commit, hardware, package_versions
 from .module import AdvSegModule, load_generator_weights
-from .validate import protected_differences, validate_train_config
+from .validate import protected_differences, untrusted_targets, validate_train_config
 
 log = logging.getLogger(__name__)
 DATAMODULE_KEYS = ("root", "test_root", "image_size", "multiple", "batch_size", "num_workers", "val_fraction",
-                   "test_fraction", "n_folds", "fold", "seed", "normalisation", "splits_file", "crop")
+                   "test_fraction", "n_folds", "fold", "seed", "normalisation", "splits_file", "crop", "epoch_samples")
 # What a resume may not change: the model, its losses and phases, the data and the splits.
 PROTECTED = ("generator", "discriminator", "loss", "phases", "sim", "augment", "seed", "data.root", "data.test_root",
              "data.image_size", "data.multiple", "data.val_fraction", "data.test_fraction", "data.n_folds", "data.fold",
@@ -105,7 +108,8 @@ def build_module(cfg: DictConfig, input_shape: tuple[int, int]) -> AdvSegModule:
     module = AdvSegModule(generator=to_dict(cfg.generator), discriminator=disc, loss=to_dict(cfg.loss),
                           optim=to_dict(cfg.optim), phases=to_dict(cfg.phases), val=to_dict(cfg.get("val")),
                           preprocess={k: to_dict(cfg.data).get(k) for k in ("image_size", "multiple", "normalisation", "crop")},
-                          scheduler=to_dict(cfg.get("scheduler")), monitor=str(cfg.monitor))
+                          scheduler=to_dict(cfg.get("scheduler")), monitor=str(cfg.monitor),
+                          channels_last=bool(cfg.get("channels_last", False)))
     check_input_size(module.generator, input_shape)
     return module
 
@@ -153,7 +157,8 @@ def build_trainer(cfg: DictConfig, module: AdvSegModule, out: Path, extra_callba
     hparams.update({f"loss/{k}": v for k, v in module.seg_loss.weights.items()}, seed=int(cfg.seed),
                    lambda_adv=module.lambda_adv, supervised_epochs=module.supervised_epochs,
                    adversarial_epochs=module.adversarial_epochs)
-    callbacks = [best, last, RunSummary(out, best, hparams), *build_callbacks(cfg),
+    progress = EpochProgress(out / "train.log", str(cfg.monitor), str(cfg.monitor_mode))
+    callbacks = [best, last, RunSummary(out, best, hparams), progress, *build_callbacks(cfg),
                  *(extra_callbacks or [])]
     return pl.Trainer(default_root_dir=str(out), callbacks=callbacks, logger=build_logger(cfg),
                       use_distributed_sampler=False, **tcfg)
@@ -184,6 +189,13 @@ def resume_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
                               f"differs from generator={given_gen}")
         return cfg
     saved = OmegaConf.load(saved_path)
+    if not cfg.get("trust_run_config", False):
+        bad = untrusted_targets(OmegaConf.to_container(saved, resolve=False))
+        if bad:
+            key, target = bad[0]
+            raise ConfigError(f"{saved_path}: {key}._target_={target} is not a torch optimiser or scheduler, a Lightning "
+                              "callback or logger, or an advseg class; a run folder's config runs no other code unless "
+                              "you pass trust_run_config=true")
     given = to_dict(cfg)
     keys = _override_keys(overrides)
     checked = list(PROTECTED) if "experiment" in keys else [k for k in keys if _protected(k)]
@@ -213,6 +225,11 @@ def _current_overrides(overrides: list[str] | None) -> list[str]:
         return []
 
 
+def _primary() -> bool:
+    """Not a worker process that Lightning started for DDP (they write into the primary's run folder)."""
+    return int(os.environ.get("LOCAL_RANK", "0")) == 0 and int(os.environ.get("NODE_RANK", "0")) == 0
+
+
 def train(cfg: DictConfig, overrides: list[str] | None = None, extra_callbacks: list | None = None) -> float:
     """Run both phases as configured; return the best value of ``cfg.monitor``."""
     overrides = _current_overrides(overrides)
@@ -224,6 +241,8 @@ def train(cfg: DictConfig, overrides: list[str] | None = None, extra_callbacks: 
         raise FileExistsError(f"paths.output_dir={out}: holds a trained run; resume it with "
                               f"ckpt_path={out / 'checkpoints' / 'last.ckpt'} or choose another folder")
     validate_train_config(cfg)
+    if _primary():
+        check_free(out)
     if cfg.get("init_ckpt"):
         load_training_checkpoint(cfg.init_ckpt, "init_ckpt")
 
@@ -238,35 +257,36 @@ def train(cfg: DictConfig, overrides: list[str] | None = None, extra_callbacks: 
         load_generator_weights(module, cfg.init_ckpt)
     trainer = build_trainer(cfg, module, out, extra_callbacks)
 
-    # Everything is consistent: now the run folder is written (a resume keeps its own record).
-    out.mkdir(parents=True, exist_ok=True)
-    if not resuming:
-        OmegaConf.save(cfg, out / "config.yaml", resolve=True)
-        (out / "overrides.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(list(overrides))))
-        splits_out = select(cfg, "data.splits_out")
-        if splits_out:
-            save_splits(dm.splits, splits_out, {"root": str(dm.root), **dm.split_args})
-    meta_path = out / "meta.json"
-    meta = json.loads(meta_path.read_text()) if resuming and meta_path.is_file() else {
-        "seed": int(cfg.seed), "git_commit": git_commit(), "packages": package_versions(), "hardware": hardware(),
-        "run_name": cfg.get("run_name"), "loss": module.seg_loss.describe(), "input_shape": list(input_shape),
-        "discriminator": module.discriminator.describe(),
-        "pixel_spacing_mm": list(dm.pixel_spacing_mm), "data_root": str(dm.root), "overrides": list(overrides),
-        "phases": {"supervised_epochs": module.supervised_epochs, "adversarial_epochs": module.adversarial_epochs}}
-    if resuming:
-        meta.setdefault("resumes", []).append({"ckpt_path": str(cfg.ckpt_path), "overrides": list(overrides),
-                                               "git_commit": git_commit()})
-    write_json(meta_path, meta)
-    try:
-        trainer.fit(module, datamodule=dm, ckpt_path=cfg.get("ckpt_path"))
-    except SystemExit:
-        if trainer.interrupted:  # Lightning turns Ctrl-C into exit(1): report it as an interruption
-            raise KeyboardInterrupt from None
-        raise
-    if trainer.interrupted:
-        raise KeyboardInterrupt
-    metrics = json.loads((out / "metrics.json").read_text())
-    meta["train_seconds"] = metrics["train_seconds"]
-    write_json(meta_path, meta)
-    best = metrics["best"]["value"]
-    return float(best) if best is not None else float("nan")  # null in strict JSON: no validation ran
+    # Everything is consistent: now the run folder is written, by this process alone (.lock).
+    with run_folder_lock(out) if _primary() else nullcontext():
+        out.mkdir(parents=True, exist_ok=True)
+        if not resuming:
+            OmegaConf.save(cfg, out / "config.yaml", resolve=True)
+            (out / "overrides.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(list(overrides))))
+            splits_out = select(cfg, "data.splits_out")
+            if splits_out:
+                save_splits(dm.splits, splits_out, {"root": str(dm.root), **dm.split_args})
+        meta_path = out / "meta.json"
+        meta = json.loads(meta_path.read_text()) if resuming and meta_path.is_file() else {
+            "seed": int(cfg.seed), "git_commit": git_commit(), "packages": package_versions(), "hardware": hardware(),
+            "run_name": cfg.get("run_name"), "loss": module.seg_loss.describe(), "input_shape": list(input_shape),
+            "discriminator": module.discriminator.describe(),
+            "pixel_spacing_mm": list(dm.pixel_spacing_mm), "data_root": str(dm.root), "overrides": list(overrides),
+            "phases": {"supervised_epochs": module.supervised_epochs, "adversarial_epochs": module.adversarial_epochs}}
+        if resuming:
+            meta.setdefault("resumes", []).append({"ckpt_path": str(cfg.ckpt_path), "overrides": list(overrides),
+                                                   "git_commit": git_commit()})
+        write_json(meta_path, meta)
+        try:
+            trainer.fit(module, datamodule=dm, ckpt_path=cfg.get("ckpt_path"))
+        except SystemExit:
+            if trainer.interrupted:  # Lightning turns Ctrl-C into exit(1): report it as an interruption
+                raise KeyboardInterrupt from None
+            raise
+        if trainer.interrupted:
+            raise KeyboardInterrupt
+        metrics = json.loads((out / "metrics.json").read_text())
+        meta["train_seconds"] = metrics["train_seconds"]
+        write_json(meta_path, meta)
+        best = metrics["best"]["value"]
+        return float(best) if best is not None else float("nan")  # null in strict JSON: no validation ran

@@ -14,6 +14,28 @@ from ..data.crop import CROP_MODES
 from ..data.datamodule import NORMALISATIONS
 from .callbacks import SELECT_RULES
 
+# What a run folder's own config.yaml may instantiate on a resume without trust_run_config=true: a
+# run folder is data someone may have sent; only the command line and the project's configs are code.
+TRUSTED_TARGETS = ("torch.optim.", "lightning.pytorch.callbacks.", "lightning.pytorch.loggers.", "pytorch_lightning.callbacks.",
+                   "pytorch_lightning.loggers.", "advseg.")
+
+
+def untrusted_targets(node: Any, key: str = "") -> list[tuple[str, str]]:
+    """``(key, target)`` for every ``_target_`` in a plain config outside :data:`TRUSTED_TARGETS`."""
+    found: list[tuple[str, str]] = []
+    if isinstance(node, dict):
+        for k, v in node.items():
+            where = f"{key}.{k}" if key else str(k)
+            if k == "_target_" and not (isinstance(v, str) and v.startswith(TRUSTED_TARGETS)):
+                found.append((key or "_target_", str(v)))
+            else:
+                found += untrusted_targets(v, where)
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            found += untrusted_targets(v, f"{key}[{i}]")
+    return found
+
+
 # Keys the validation loop logs (val/<k>); ``monitor`` must be one of them.
 MONITOR_KEYS = ("val/iou", "val/dice", "val/recall", "val/precision", "val/fp_frames", "val/loss")
 

@@ -31,6 +31,7 @@ loss:
     contextual:
       vgg_weights: null
       layers: [relu2_2]
+      downsample: 2   # VGG19 on 64 x 64 pooled masks: a quarter of its cost (it was half of each step)
 phases:
   supervised_epochs: 12
   adversarial_epochs: 3

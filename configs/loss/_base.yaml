@@ -9,4 +9,5 @@ terms:
     layers: [relu5_4]
     vgg_weights: imagenet  # imagenet (torch hub cache) | /path/to/vgg19.pth | null (random features)
     band_width: 0.8        # cx only
+    downsample: 1          # area-pool both masks by this factor before VGG19 (its cost falls with the square)
   adversarial: {weight: 0.0}   # lambda_adv of Eq. (5), used in phase 2

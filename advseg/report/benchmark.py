@@ -1,0 +1,47 @@
+"""Benchmark result files: a generated Markdown body, a kept commentary section, and the JSON beside it.
+
+Each ``scripts/bench_*.py`` regenerates its whole ``benchmarks/<name>.md`` and ``<name>.json``; the
+only hand-written part is the section from :data:`COMMENTARY` to the end of the file, which a
+rerun keeps as it was.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from ..jsonio import write_json
+
+COMMENTARY = "## Commentary"
+PLACEHOLDER = f"{COMMENTARY}\n\n(Hand-written discussion goes here; the script keeps this section when it reruns.)\n"
+
+
+def kept_commentary(md: Path) -> str:
+    """The commentary section of an existing results file (a placeholder when there is none)."""
+    try:
+        text = Path(md).read_text()
+    except OSError:
+        return PLACEHOLDER
+    at = text.find("\n" + COMMENTARY)
+    return text[at + 1:] if at >= 0 else PLACEHOLDER
+
+
+def write_report(out_dir: Path, name: str, body: str, data: dict[str, Any]) -> Path:
+    """Write ``name.md`` (``body`` + the kept commentary) and ``name.json`` whole, each by a rename."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md = out_dir / f"{name}.md"
+    text = body.rstrip() + "\n\n" + kept_commentary(md).rstrip() + "\n"
+    tmp = md.with_name(md.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, md)
+    write_json(out_dir / f"{name}.json", data)
+    return md
+
+
+def md_table(header: list[str], rows: list[list[Any]]) -> list[str]:
+    """Markdown table lines."""
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return out
