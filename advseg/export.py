@@ -24,6 +24,7 @@ from .jsonio import write_json
 FORMATS = {"onnx": "model.onnx", "openvino": "model.xml", "torchscript": "model.pt"}
 SIDECAR = "model.json"
 TOLERANCE = {False: 1e-3, True: 2e-2}  # max |p_export - p_checkpoint| for fp32 / fp16
+INT8_MIN_IOU = 0.9  # int8 moves probabilities by up to ~0.4 at mask edges: it is checked on the masks instead
 
 
 class ExportError(ValueError):
@@ -68,6 +69,42 @@ def sample_frames(shape: tuple[int, int], n: int = 4, seed: int = 0) -> list[np.
     return [f.image for f in render_sweep(plan_insertion(rng, cfg, "check", n), r, rng)]
 
 
+def calibration_inputs(segmenter, shape: tuple[int, int], n: int = 32, seed: int = 11) -> list[np.ndarray]:
+    """Network inputs for int8 calibration: half simulated frames, half composites on the library's real tissue."""
+    from .sim import SimConfig, composite_frame, load_backgrounds
+
+    frames = sample_frames(shape, n - n // 2, seed)
+    cfg = SimConfig()
+    rng = np.random.default_rng(seed)
+    backgrounds = load_backgrounds(cfg.background)
+    frames += [composite_frame(backgrounds[int(i)], cfg, rng, shape).image
+               for i in rng.choice(len(backgrounds), n // 2, replace=len(backgrounds) < n // 2)]
+    return [segmenter.prepare(f)[0].cpu().numpy() for f in frames]
+
+
+def quantize_int8(onnx_path: Path, inputs: list[np.ndarray]) -> None:
+    """Static int8 quantisation (ONNX Runtime, QDQ, per-channel weights) in place, calibrated on ``inputs``."""
+    try:
+        from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
+        from onnxruntime.quantization.shape_inference import quant_pre_process
+    except ImportError as e:
+        raise ExportError(f"int8=true needs onnxruntime (pip install -e '.[export]'): {e}") from None
+
+    class Reader(CalibrationDataReader):
+        def __init__(self):
+            self.it = iter(inputs)
+
+        def get_next(self):
+            x = next(self.it, None)
+            return None if x is None else {"image": x}
+
+    pre = onnx_path.with_name("pre_" + onnx_path.name)
+    quant_pre_process(str(onnx_path), str(pre))
+    quantize_static(str(pre), str(onnx_path), Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
+                    weight_type=QuantType.QInt8, activation_type=QuantType.QUInt8)
+    pre.unlink()
+
+
 def _export(generator: torch.nn.Module, fmt: str, path: Path, x: torch.Tensor, fp16: bool) -> None:
     if fmt == "torchscript":
         with torch.no_grad():
@@ -90,14 +127,20 @@ def _export(generator: torch.nn.Module, fmt: str, path: Path, x: torch.Tensor, f
         onnx_path.unlink()
 
 
-def export_model(ckpt_path: str | Path, fmt: str, out: str | Path, fp16: bool = False, n_check: int = 4) -> Path:
-    """Export the generator of ``ckpt_path`` to ``out/model.*`` + ``out/model.json``; returns the JSON's path."""
+def export_model(ckpt_path: str | Path, fmt: str, out: str | Path, fp16: bool = False, n_check: int = 4,
+                 int8: bool = False) -> Path:
+    """Export the generator of ``ckpt_path`` to ``out/model.*`` + ``out/model.json``; returns the JSON's path.
+
+    ``int8`` (ONNX only): static int8 quantisation calibrated on simulated and composite frames; its
+    check is the masks' IoU against the checkpoint (at least :data:`INT8_MIN_IOU` on every frame)."""
     from .inference import Segmenter, mask_iou
 
     if fmt not in FORMATS:
         raise ExportError(f"format={fmt!r}: must be one of {list(FORMATS)}")
     if fp16 and fmt != "openvino":
         raise ExportError(f"fp16=true is supported for format=openvino (weights compressed to fp16), not {fmt}")
+    if int8 and fmt != "onnx":
+        raise ExportError(f"int8=true is supported for format=onnx (ONNX Runtime static quantisation), not {fmt}")
     ckpt_path, out = Path(ckpt_path), Path(out)
     ckpt = load_training_checkpoint(ckpt_path)
     hp = ckpt["hyper_parameters"]
@@ -118,9 +161,12 @@ def export_model(ckpt_path: str | Path, fmt: str, out: str | Path, fp16: bool = 
     x = torch.zeros(1, 1, *shape)
     try:
         _export(eager.generator.cpu().eval().to(memory_format=torch.contiguous_format), fmt, target, x, fp16)
+        frame_shape = tuple(int(s) for s in (pre.get("image_size") or shape))
+        if int8:
+            quantize_int8(target, calibration_inputs(eager, frame_shape))
         spec = {"format": fmt, "file": target.name, "input_shape": list(shape), "image_size": pre.get("image_size"),
                 "multiple": int(pre.get("multiple", 32)), "normalisation": pre.get("normalisation", "minmax"),
-                "crop": pre.get("crop") or "none", "threshold": eager.threshold, "fp16": bool(fp16),
+                "crop": pre.get("crop") or "none", "threshold": eager.threshold, "fp16": bool(fp16), "int8": bool(int8),
                 "generator": {k: v for k, v in hp["generator"].items() if k not in ("encoder_weights", "init")},
                 "source_checkpoint": str(ckpt_path), "checkpoint_phase": ckpt.get("advseg_phase"),
                 "checkpoint_epoch": ckpt.get("epoch"), **_run_info(ckpt_path)}
@@ -128,11 +174,14 @@ def export_model(ckpt_path: str | Path, fmt: str, out: str | Path, fp16: bool = 
         # the file this function just wrote: trusted, and not checked yet
         exported = Segmenter.from_model(stage / SIDECAR, trust_torchscript=True, require_check=False)
         diffs, ious = [], []
-        for img in sample_frames(tuple(int(s) for s in (pre.get("image_size") or shape)), n_check):
+        for img in sample_frames(frame_shape, n_check):
             a, b = eager.predict(img), exported.predict(img)
             diffs.append(float(np.abs(a.prob - b.prob).max()))
             ious.append(mask_iou(a.mask, b.mask))
-        if max(diffs) > TOLERANCE[bool(fp16)]:
+        if int8 and min(ious) < INT8_MIN_IOU:
+            raise ExportError(f"{out / target_name}: int8 masks agree with {ckpt_path} at IoU {min(ious):.3f} on a check "
+                              f"frame (at least {INT8_MIN_IOU} needed); nothing was written")
+        if not int8 and max(diffs) > TOLERANCE[bool(fp16)]:
             raise ExportError(f"{out / target_name}: differs from {ckpt_path} by {max(diffs):.2e} in probability "
                               f"(tolerance {TOLERANCE[bool(fp16)]:.0e}); nothing was written")
         spec["check"] = {"frames": len(diffs), "max_abs_prob_diff": max(diffs), "min_mask_iou": min(ious)}
@@ -147,7 +196,7 @@ def export_model(ckpt_path: str | Path, fmt: str, out: str | Path, fp16: bool = 
 def export_cli(cfg) -> Path:
     """``scripts/export.py``: export, check and print where the files are."""
     path = export_model(cfg.ckpt_path, str(cfg.format), cfg.paths.output_dir, bool(cfg.get("fp16", False)),
-                        int(cfg.get("n_check", 4)))
+                        int(cfg.get("n_check", 4)), bool(cfg.get("int8", False)))
     spec = json.loads(path.read_text())
     print(f"exported {spec['file']} ({spec['format']}, input {spec['input_shape']}) to {path.parent}; checked on "
           f"{spec['check']['frames']} frames: max |dp| {spec['check']['max_abs_prob_diff']:.2e}, mask IoU >= "

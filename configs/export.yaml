@@ -10,6 +10,7 @@ task_name: export
 ckpt_path: ???
 format: onnx       # onnx | openvino | torchscript
 fp16: false        # openvino: weights compressed to fp16
+int8: false        # onnx: static int8 quantisation, calibrated on simulated and composite frames (checked on the masks)
 n_check: 4         # simulated frames on which the export must agree with the checkpoint
 
 hydra:

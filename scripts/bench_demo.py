@@ -16,7 +16,8 @@ Two parts, each measured in fresh processes:
 and memory stay this machine's). Every table names the CPU model, its SIMD flags and the threads.
 
     python scripts/bench_demo.py [--parts whole,breakdown] [--recipes before,after] [--isa native,avx2]
-                                 [--before-ref 2b5f936] [--steps 6] [--out benchmarks]
+                                 [--whole before:native,after:native,after:avx2] [--before-ref 2b5f936]
+                                 [--steps 6] [--out benchmarks]
 """
 
 from __future__ import annotations
@@ -203,7 +204,7 @@ def report(res: dict, args) -> str:
 
     lines = ["# `make demo`: where the time goes, before and after", "",
              f"Produced by `python scripts/bench_demo.py --parts {args.parts} --recipes {args.recipes} --isa {args.isa} "
-             f"--before-ref {args.before_ref} --steps {args.steps}` at commit `{res['commit']}`.", "",
+             f"--whole {args.whole} --before-ref {args.before_ref} --steps {args.steps}` at commit `{res['commit']}`.", "",
              f"CPU: {describe_hardware(res['hardware'])}. `avx2` rows limit torch, oneDNN and MKL to AVX2 kernels "
              "(`ATEN_CPU_CAPABILITY=avx2 ONEDNN_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2`), as on a CPU "
              "without AVX-512; the clock, caches and memory stay this machine's.", "",
@@ -263,7 +264,8 @@ def main() -> None:
     ap.add_argument("--parts", default="whole,breakdown")
     ap.add_argument("--recipes", default="before,after")
     ap.add_argument("--isa", default="native,avx2")
-    ap.add_argument("--whole-isa", default="native", help="kernels for the whole-command runs (comma list)")
+    ap.add_argument("--whole", default="before:native,after:native,after:avx2",
+                    help="whole-command runs as RECIPE:KERNELS pairs")
     ap.add_argument("--before-ref", default="2b5f936")
     ap.add_argument("--steps", type=int, default=6)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
@@ -293,11 +295,11 @@ def main() -> None:
                     res["breakdown"][isa][r] = json.loads(dest.read_text())
                     print(f"breakdown {r} ({isa}): {sum(res['breakdown'][isa][r]['run_s'].values()):.0f} s", flush=True)
         if "whole" in parts:
-            for isa in args.whole_isa.split(","):
-                for r in recipes:
-                    res["whole"].append(whole_command(r, isa, work, args.before_ref))
-                    w = res["whole"][-1]
-                    print(f"whole {r} ({isa}): {w['wall_s']:.0f} s, held-out IoU {w['heldout_iou']:.3f}", flush=True)
+            for pair in args.whole.split(","):
+                r, isa = pair.split(":")
+                res["whole"].append(whole_command(r, isa, work, args.before_ref))
+                w = res["whole"][-1]
+                print(f"whole {r} ({isa}): {w['wall_s']:.0f} s, held-out IoU {w['heldout_iou']:.3f}", flush=True)
     finally:
         if (work / "before_src").exists():
             subprocess.run(["git", "worktree", "remove", "--force", str(work / "before_src")], cwd=ROOT,

@@ -110,6 +110,17 @@ def backends(model: torch.nn.Module, size: int, threads: int, work: Path) -> dic
     opts.intra_op_num_threads = threads
     sess = ort.InferenceSession(str(onnx_path), opts, providers=["CPUExecutionProvider"])
     out["onnxruntime"] = lambda a: sess.run(None, {"image": a})[0]
+    try:  # static int8 as scripts/export.py int8=true makes it, calibrated on simulated frames
+        from advseg.export import quantize_int8, sample_frames
+
+        q_path = onnx_path.with_name(f"m{size}_int8.onnx")
+        if not q_path.exists():
+            q_path.write_bytes(onnx_path.read_bytes())
+            quantize_int8(q_path, [(f.astype(np.float32) / 255.0)[None, None] for f in sample_frames((size, size), 16, 2)])
+        qsess = ort.InferenceSession(str(q_path), opts, providers=["CPUExecutionProvider"])
+        out["onnxruntime-int8"] = lambda a: qsess.run(None, {"image": a})[0]
+    except Exception as e:
+        print(f"onnxruntime-int8 unavailable: {type(e).__name__}: {str(e)[:120]}")
     core = ov.Core()
     core.set_property("CPU", {"INFERENCE_NUM_THREADS": threads})
     ov_model = ov.convert_model(str(onnx_path))
@@ -149,7 +160,7 @@ def main() -> None:
     if args.device == "cuda" and not torch.cuda.is_available():
         raise SystemExit("--device cuda: no CUDA device")
     from advseg.models import build_generator
-    from advseg.training.meta import git_commit, hardware
+    from advseg.training.meta import describe_hardware, git_commit, hardware
 
     nets = NETS[:1] if args.quick else NETS
     repeats = 5 if args.quick else args.repeats
@@ -180,8 +191,11 @@ def main() -> None:
     flags = " ".join(a for a in sys.argv[1:] if a != "--out")
     lines = [f"# Inference backends on {args.device.upper()}", "",
              f"Produced by `python scripts/bench_infer.py {flags}".rstrip() + f"` at commit `{report['commit']}`; "
-             f"{report['hardware'].get('processor')}, torch {torch.__version__}, {card}. Random weights; agreement "
-             "with eager on simulated frames (probability difference, IoU of the masks at 0.5).", "",
+             f"CPU: {describe_hardware(report['hardware'])}; torch {torch.__version__}, {card}. Threads per row as "
+             "listed. Random weights; agreement with eager on simulated frames (probability difference, IoU of the "
+             "masks at 0.5). `openvino-fp16` computes in bf16 where the CPU has AVX-512 BF16 or AMX, in fp32 "
+             "elsewhere; `onnxruntime-int8` is static int8 (QDQ, per-channel), calibrated on simulated frames, fastest "
+             "where the CPU has VNNI.", "",
              "| network | threads | backend | latency, batch 1 (ms) | throughput, batch 8 (frames/s) | speed-up vs eager | max abs prob diff | mask IoU |",
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:

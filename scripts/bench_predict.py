@@ -119,10 +119,15 @@ def timed(cmd: list[str], env: dict) -> tuple[float, str]:
     return time.perf_counter() - t, proc.stdout
 
 
-def export(ckpt: Path, fmt: str, work: Path, env: dict) -> Path:
-    out = work / f"export_{fmt}"
+EXPORTS = {"onnx": ["format=onnx"], "onnx-int8": ["format=onnx", "int8=true"], "openvino": ["format=openvino"],
+           "openvino-fp16": ["format=openvino", "fp16=true"]}
+
+
+def export(ckpt: Path, backend: str, work: Path, env: dict) -> Path:
+    out = work / f"export_{backend}"
     if not (out / "model.json").is_file():
-        timed([sys.executable, "scripts/export.py", f"ckpt_path={ckpt}", f"format={fmt}", f"paths.output_dir={out}"], env)
+        timed([sys.executable, "scripts/export.py", f"ckpt_path={ckpt}", *EXPORTS[backend], f"paths.output_dir={out}"],
+              env)
     return out / "model.json"
 
 
@@ -151,7 +156,7 @@ def main() -> None:
     ap.add_argument("--size", type=int, nargs=2, default=[657, 671], help="its size (no --video)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--backends", default="checkpoint,onnx,openvino")
+    ap.add_argument("--backends", default="checkpoint,onnx,onnx-int8,openvino,openvino-fp16")
     ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_predict")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
     args = ap.parse_args()
@@ -196,8 +201,12 @@ def main() -> None:
     report = {"runs": results, "median": med, "frames": n, "video": str(video), "shape": list(shape),
               "threads": args.threads, "agreement": agree, "commit": git_commit(), "hardware": hardware(),
               "ckpt": str(ckpt), "target_fps": 30}
-    labels = {"checkpoint": "`predict.py ckpt_path=` (PyTorch, checkpoint)", "onnx": "`predict.py model=` ONNX Runtime export",
-              "openvino": "`predict.py model=` OpenVINO export", "bare": "bare OpenCV + PyTorch script"}
+    labels = {"checkpoint": "`predict.py ckpt_path=` (PyTorch, checkpoint)",
+              "onnx": "`predict.py model=` ONNX Runtime export (fp32)",
+              "onnx-int8": "`predict.py model=` ONNX Runtime export, `int8=true`",
+              "openvino": "`predict.py model=` OpenVINO export (fp32)",
+              "openvino-fp16": "`predict.py model=` OpenVINO export, `fp16=true`",
+              "bare": "bare OpenCV + PyTorch script"}
     rows = []
     for k in [*backends, "bare"]:
         a = med[k]

@@ -186,3 +186,24 @@ def test_an_export_without_its_check_is_refused_and_a_killed_export_leaves_nothi
         export.TOLERANCE.update(saved)
     assert list(out.iterdir()) == []
     assert json.loads(export_model(ckpt, "onnx", out).read_text())["check"]["frames"] == 4  # and a rerun works
+
+
+def test_int8_export_is_calibrated_checked_on_masks_and_smaller(exports, tmp_path, monkeypatch):
+    """format=onnx int8=true: static int8 (ONNX Runtime) whose masks agree with the checkpoint's, or nothing."""
+    import advseg.export as export
+
+    ckpt, paths = exports
+    monkeypatch.setattr(export, "INT8_MIN_IOU", 1.01)  # no int8 model meets it: refused, nothing written
+    with pytest.raises(export.ExportError, match="int8 masks agree .* nothing was written"):
+        export_model(ckpt, "onnx", tmp_path / "refused", int8=True)
+    assert list((tmp_path / "refused").iterdir()) == []
+    monkeypatch.setattr(export, "INT8_MIN_IOU", 0.8)  # the tiny test model is barely trained: its masks are ragged
+    mj = export_model(ckpt, "onnx", tmp_path / "int8", int8=True)
+    spec = json.loads(mj.read_text())
+    assert spec["int8"] is True and spec["check"]["min_mask_iou"] >= 0.8
+    assert (tmp_path / "int8" / "model.onnx").stat().st_size < 0.5 * (paths["onnx"].parent / "model.onnx").stat().st_size
+    eager, q = Segmenter.from_checkpoint(ckpt), Segmenter.from_model(mj)
+    ious = [mask_iou(eager.predict(img).mask, q.predict(img).mask) for img in sample_frames((64, 64), n=4, seed=9)]
+    assert min(ious) >= 0.7 and q.network.format == "onnx"
+    with pytest.raises(export.ExportError, match="int8=true is supported for format=onnx"):
+        export_model(ckpt, "openvino", tmp_path / "ov8", int8=True)

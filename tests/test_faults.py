@@ -411,3 +411,20 @@ def test_one_run_folder_has_one_writer_and_a_stale_lock_is_taken_over(tmp_path, 
     proc = run("train", *args)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert (out / "metrics.json").is_file() and not (out / ".lock").exists()
+
+
+@pytest.mark.parametrize("text, culprit", [
+    ("runs: [\n", "not valid YAML"),
+    ("", "must be a mapping"),
+    ("runs: 5\nseeds: [0]\n", "'runs' must be a list"),
+    ("runs: [{name: U-Net Dice, experiment: unet_dice}, {name: 'u net: dice', experiment: unet_dice}]\nseeds: [0]\n",
+     "'u net: dice' and 'U-Net Dice' both map to the run folder 'u_net_dice'"),
+    ("runs: [{name: A, experiment: unet_dice}]\nseeds: zero\n", "'seeds' must be a non-empty list"),
+])
+def test_a_bad_suite_file_is_one_line_and_trains_nothing(tmp_path, text, culprit):
+    suite = tmp_path / "suite.yaml"
+    suite.write_text(text)
+    out = tmp_path / "abl"
+    proc = run("ablate", f"suite={suite}", f"paths.output_dir={out}")
+    assert_one_line(proc, str(suite), culprit)
+    assert not out.exists()

@@ -381,3 +381,30 @@ def test_single_frame_rgb_dicom_with_pixel_spacing(tmp_path, recording):
     got = cv2.imread(str(out / "images" / "still_f00000.png"), 0)
     assert np.array_equal(got, cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY))
     assert PATIENT[0] not in (out / "manifest.csv").read_text() + (out / "dataset.json").read_text()
+
+
+@pytest.mark.parametrize("spacing", [(float("nan"), 0.1), (0.0, 0.1)])
+def test_a_dicom_spacing_that_is_not_finite_and_positive_is_named_and_nothing_is_written(tmp_path, recording, spacing):
+    frames, _, _, _ = recording
+    src = _write_dicom(tmp_path / "bad.dcm", frames[:2], spacing)
+    out = tmp_path / "out"
+    proc = _import(f"src={src}", "format=dicom", f"out={out}")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr[-1500:]
+    assert "bad.dcm" in proc.stderr and "not finite and > 0" in proc.stderr
+    assert not (out / "dataset.json").exists()
+
+
+def test_two_recordings_with_one_stem_are_refused_naming_both(tmp_path, recording):
+    frames, _, _, _ = recording
+    src = tmp_path / "videos"
+    src.mkdir()
+    for suffix, fourcc in ((".mp4", "mp4v"), (".avi", "MJPG")):
+        w = cv2.VideoWriter(str(src / f"x{suffix}"), cv2.VideoWriter_fourcc(*fourcc), 10, frames[0].shape[::-1])
+        for f in frames:
+            w.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
+        w.release()
+    out = tmp_path / "out"
+    proc = _import(f"src={src}", "format=video", "pixel_spacing_mm=[0.1,0.1]", f"out={out}")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr[-1500:]
+    assert "x.avi and x.mp4" in proc.stderr or "x.mp4 and x.avi" in proc.stderr
+    assert not (out / "dataset.json").exists()

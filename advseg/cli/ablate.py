@@ -26,16 +26,35 @@ ABLATE_KEYS = ("suite", "report_dir", "task_name", "paths.output_dir", "only", "
 
 
 def load_suite(name: str) -> dict:
+    """The suite file, checked: every problem is listed in one message naming the file and the row."""
     path = Path(name) if Path(name).suffix in (".yaml", ".yml") else ROOT / "experiments" / f"{name}.yaml"
     if not path.exists():
         raise FileNotFoundError(f"suite '{name}': no file {path}")
-    suite = yaml.safe_load(path.read_text())
-    for key in ("runs", "seeds"):
-        if key not in suite:
-            raise ValueError(f"{path}: missing '{key}'")
-    for i, r in enumerate(suite["runs"]):
-        if "name" not in r or "experiment" not in r:
-            raise ValueError(f"{path}: runs[{i}] needs 'name' and 'experiment'")
+    try:
+        suite = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise ValueError(f"{path}: not valid YAML ({' '.join(str(e).split())[:160]})") from None
+    if not isinstance(suite, dict):
+        raise ValueError(f"{path}: must be a mapping with 'runs' (a list of rows) and 'seeds', got {type(suite).__name__}")
+    problems = [f"missing '{key}'" for key in ("runs", "seeds") if key not in suite]
+    runs = suite.get("runs", [])
+    if not isinstance(runs, list):
+        problems.append(f"'runs' must be a list of rows with 'name' and 'experiment', got {runs!r}")
+        runs = []
+    seeds = suite.get("seeds", [])
+    if not (isinstance(seeds, list) and seeds and all(isinstance(v, int) and not isinstance(v, bool) for v in seeds)):
+        problems.append(f"'seeds' must be a non-empty list of integers, got {seeds!r}")
+    folders: dict[str, str] = {}
+    for i, r in enumerate(runs):
+        if not isinstance(r, dict) or not isinstance(r.get("name"), str) or "experiment" not in r:
+            problems.append(f"runs[{i}] needs 'name' (text) and 'experiment'")
+            continue
+        key = slug(r["name"])
+        if key in folders:
+            problems.append(f"runs[{i}] '{r['name']}' and '{folders[key]}' both map to the run folder '{key}'")
+        folders.setdefault(key, r["name"])
+    if problems:
+        raise ValueError(f"{path}: " + "; ".join(problems))
     suite["path"] = str(path)
     return suite
 

@@ -52,6 +52,11 @@ def recording_spacing(cfg: DictConfig, recs: list[Recording]) -> tuple[float, fl
                 isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in given)):
             raise ConfigError(f"pixel_spacing_mm={given!r}: must be [row_mm, col_mm], finite and > 0")
         return float(given[0]), float(given[1])
+    bad = [f"{r.path.name} ({list(r.spacing_mm)} mm)" for r in recs if r.spacing_mm is not None
+           and not all(math.isfinite(v) and v > 0 for v in r.spacing_mm)]
+    if bad:
+        raise ConfigError(f"pixel_spacing_mm: {', '.join(bad[:5])} carry a pixel spacing that is not finite and > 0; "
+                          f"give pixel_spacing_mm=[row_mm,col_mm]")
     known = [r.spacing_mm for r in recs if r.spacing_mm is not None]
     missing = [r.path.name for r in recs if r.spacing_mm is None]
     if missing:
@@ -89,6 +94,11 @@ def import_data(cfg: DictConfig) -> Path:
         if cfg.annotation_format not in FORMATS:
             raise ConfigError(f"annotation_format={cfg.annotation_format!r}: must be one of {list(FORMATS)}")
         ann = parse_annotations(cfg.annotations, str(cfg.annotation_format), problems)
+    by_stem: dict[str, list[str]] = {}
+    for r in recs:
+        by_stem.setdefault(r.path.stem, []).append(r.path.name)
+    problems += [f"{' and '.join(names)} would write frames of the same names ({stem}_...); rename one"
+                 for stem, names in by_stem.items() if len(names) > 1]
     if problems:
         raise DatasetError(Path(cfg.src), problems, what="import source")
     spacing = recording_spacing(cfg, recs)

@@ -104,8 +104,9 @@ def dicom_geometry(ds) -> tuple[tuple[float, float] | None, CropBox | None]:
         r = regions[0]
         ux, uy = int(r.get("PhysicalUnitsXDirection", 0)), int(r.get("PhysicalUnitsYDirection", 0))
         spacing = None
-        if ux in UNIT_MM and uy in UNIT_MM:
-            spacing = (abs(float(r.PhysicalDeltaY)) * UNIT_MM[uy], abs(float(r.PhysicalDeltaX)) * UNIT_MM[ux])
+        dx, dy = r.get("PhysicalDeltaX"), r.get("PhysicalDeltaY")
+        if ux in UNIT_MM and uy in UNIT_MM and dx is not None and dy is not None:
+            spacing = (abs(float(dy)) * UNIT_MM[uy], abs(float(dx)) * UNIT_MM[ux])  # checked by the caller
         crop = None
         if all(k in r for k in ("RegionLocationMinX0", "RegionLocationMinY0", "RegionLocationMaxX1",
                                 "RegionLocationMaxY1")):
