@@ -408,3 +408,58 @@ def test_two_recordings_with_one_stem_are_refused_naming_both(tmp_path, recordin
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr[-1500:]
     assert "x.avi and x.mp4" in proc.stderr or "x.mp4 and x.avi" in proc.stderr
     assert not (out / "dataset.json").exists()
+
+
+def _coco(names, segmentation) -> dict:
+    return {"images": [{"id": i, "file_name": n} for i, n in enumerate(names)],
+            "annotations": [{"id": 0, "image_id": 0, "segmentation": segmentation}]}
+
+
+@pytest.mark.parametrize("fmt, make, culprit", [
+    ("coco_json", lambda n: _coco(n, [[10, 10, 60, 10, float("nan"), 40]]), "not a finite pixel position"),
+    ("coco_json", lambda n: _coco(n, [[10, 10, 60, 10, 1e12, 40]]), "not a finite pixel position"),
+    ("coco_json", lambda n: _coco(n, [[10, 10, 60, 10, 40]]), "not x, y pairs"),
+    ("coco_json", lambda n: {"images": [{"id": 0, "file_name": n[0]}], "annotations": {"id": 0}},
+     "'annotations' must be a list"),
+    ("coco_json", lambda n: _coco(n, [[500, 500, 560, 500, 560, 540]]), "covers no pixel"),
+    ("labelme", lambda n: {"imagePath": n[0], "shapes": [{"shape_type": "polygon",
+                                                          "points": [[1, 2, 3], [4, 5, 6], [7, 8, 9]]}]},
+     "not x, y pairs"),
+    ("labelme", lambda n: {"imagePath": None, "shapes": []}, "'imagePath' must be a file name"),
+    ("labelme", lambda n: {"imagePath": n[0], "shapes": [7]}, "shapes[0] must be an object"),
+    ("lines_csv", lambda n: f"id,x0,y0,x1,y1,width_px\n{Path(n[0]).stem},10,10,80,60,-3\n", "must be finite and > 0"),
+    ("lines_csv", lambda n: f"id,x0,y0,x1,y1,width_px\n{Path(n[0]).stem},10,10,inf,60,3\n", "not a finite pixel"),
+])
+def test_annotations_that_would_invent_or_erase_a_mask_are_named_and_nothing_is_written(tmp_path, recording, fmt,
+                                                                                         make, culprit):
+    frames, _, _, _ = recording
+    d, names = _folder(tmp_path, frames[:2])
+    content = make(names)
+    ann = tmp_path / ("ann.csv" if fmt == "lines_csv" else "ann.json")
+    ann.write_text(content if isinstance(content, str) else json.dumps(content))
+    out = tmp_path / "out"
+    proc = _import(f"src={d}", "format=folder", f"annotations={ann}", f"annotation_format={fmt}",
+                   "pixel_spacing_mm=[0.1,0.1]", "unannotated=negative", f"out={out}")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr[-1500:]
+    assert len(proc.stderr.strip().splitlines()) == 1 and culprit in proc.stderr, proc.stderr
+    assert not (out / "dataset.json").exists()
+
+
+def test_palette_colour_dicom_is_imported_through_its_colour_table(tmp_path, recording):
+    """PALETTE COLOR pixels are indices: a reversed grey table must give the inverted image, not the indices."""
+    frames, _, _, spacing = recording
+    src = _write_dicom(tmp_path / "pal.dcm", frames[:1], spacing, photometric="PALETTE COLOR")
+    import pydicom
+
+    ds = pydicom.dcmread(str(src))
+    lut = (np.arange(255, -1, -1, dtype=np.uint16) * 257).tobytes()  # index i -> grey 255 - i (16-bit)
+    for i, c in enumerate(("Red", "Green", "Blue")):
+        ds.add_new(0x00281101 + i, "US", [256, 0, 16])  # the colour's LUT descriptor
+        setattr(ds, f"{c}PaletteColorLookupTableData", lut)
+    ds.save_as(str(src))
+    out = tmp_path / "out"
+    proc = _import(f"src={src}", "format=dicom", f"out={out}")
+    assert proc.returncode == 0, proc.stderr[-1500:]
+    got = cv2.imread(str(next((out / "images").iterdir())), cv2.IMREAD_UNCHANGED).astype(int)
+    inverted = 255 - frames[0].astype(int)
+    assert np.corrcoef(got.ravel(), inverted.ravel())[0, 1] > 0.99

@@ -39,11 +39,36 @@ def _points(text: str) -> np.ndarray:
     return np.array([[float(v) for v in p.split(",")] for p in text.strip().split(";") if p], float)
 
 
+MAX_COORD_PX = 1e5  # no frame is this large: a coordinate beyond it is a corrupt value, not a point
+
+
+def _pairs(values) -> np.ndarray | None:
+    """``[[x, y], ...]`` as an (N, 2) float array; None when the values are not x, y pairs of numbers."""
+    try:
+        a = np.array(values, float)
+    except (TypeError, ValueError):
+        return None
+    return a if a.ndim == 2 and a.shape[1] == 2 else None
+
+
 def _add(out: Annotations, problems: list[str], where: str, image: str, shape: Shape) -> None:
+    """Keep a shape only when it can be drawn: enough finite points in a sane range, a positive width."""
     need = 3 if shape.kind == "polygon" else 2
-    if shape.kind != "mask" and (shape.points is None or len(shape.points) < need):
-        n = 0 if shape.points is None else len(shape.points)
-        problems.append(f"{where}: image '{image}': {shape.kind} with {n} point(s) (needs at least {need})")
+    if shape.kind != "mask":
+        if shape.points is None:
+            problems.append(f"{where}: image '{image}': {shape.kind} points are not x, y pairs of numbers")
+            return
+        if len(shape.points) < need:
+            problems.append(f"{where}: image '{image}': {shape.kind} with {len(shape.points)} point(s) "
+                            f"(needs at least {need})")
+            return
+        if not np.isfinite(shape.points).all() or np.abs(shape.points).max() > MAX_COORD_PX:
+            bad = shape.points[~(np.isfinite(shape.points) & (np.abs(np.nan_to_num(shape.points)) <= MAX_COORD_PX))]
+            problems.append(f"{where}: image '{image}': {shape.kind} coordinate {bad[0]:g} is not a finite pixel "
+                            f"position (|x|, |y| <= {MAX_COORD_PX:g})")
+            return
+    if shape.width_px is not None and not (np.isfinite(shape.width_px) and shape.width_px > 0):
+        problems.append(f"{where}: image '{image}': line width {shape.width_px:g} px must be finite and > 0")
         return
     out.setdefault(Path(image).stem, []).append(shape)
 
@@ -69,7 +94,10 @@ def parse_cvat(path: Path, problems: list[str]) -> Annotations:
             width = None
             for attr in el.iter("attribute"):
                 if attr.get("name") == "width" and attr.text:
-                    width = float(attr.text)
+                    try:
+                        width = float(attr.text)
+                    except ValueError:
+                        width = float("nan")  # named by _add
             _add(out, problems, str(path), name, Shape("polygon" if el.tag == "polygon" else "line", pts, width))
     return out
 
@@ -114,12 +142,17 @@ def parse_coco(path: Path, problems: list[str]) -> Annotations:
         raw = json.loads(path.read_text())
         images = {int(im["id"]): im for im in raw["images"]}
         anns = raw.get("annotations", [])
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        if not isinstance(anns, list) or not all(isinstance(a, dict) for a in anns):
+            raise TypeError(f"'annotations' must be a list of objects, got {type(anns).__name__}")
+        if not all(isinstance(im.get("file_name"), str) for im in images.values()):
+            raise TypeError("every image needs a 'file_name'")
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as e:
         problems.append(f"{path}: not a COCO file ({type(e).__name__}: {e})")
         return {}
     out: Annotations = {Path(im["file_name"]).stem: [] for im in images.values()}
     for a in anns:
-        im = images.get(int(a.get("image_id", -1)))
+        image_id = a.get("image_id")
+        im = images.get(image_id) if isinstance(image_id, int) and not isinstance(image_id, bool) else None
         if im is None:
             problems.append(f"{path}: annotation {a.get('id')} refers to image id {a.get('image_id')}, not listed")
             continue
@@ -133,7 +166,9 @@ def parse_coco(path: Path, problems: list[str]) -> Annotations:
             _add(out, problems, str(path), name, Shape("mask", mask=m))
         elif isinstance(seg, list):
             for poly in seg:
-                _add(out, problems, str(path), name, Shape("polygon", np.array(poly, float).reshape(-1, 2)))
+                flat = poly if isinstance(poly, list) and len(poly) % 2 == 0 else None
+                pts = _pairs([flat[i:i + 2] for i in range(0, len(flat), 2)]) if flat else None
+                _add(out, problems, str(path), name, Shape("polygon", pts))
         else:
             problems.append(f"{path}: image '{name}': annotation {a.get('id')} has no segmentation")
     return out
@@ -145,16 +180,23 @@ def parse_labelme(path: Path, problems: list[str]) -> Annotations:
     for f in files:
         try:
             raw = json.loads(f.read_text())
-            name, shapes = raw["imagePath"], raw.get("shapes", [])
-        except (json.JSONDecodeError, KeyError, TypeError) as e:
+            name, shapes = raw["imagePath"], raw.get("shapes") or []
+        except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as e:
             problems.append(f"{f}: not a LabelMe file ({type(e).__name__}: {e})")
             continue
+        if not isinstance(name, str) or not name or not isinstance(shapes, list):
+            problems.append(f"{f}: 'imagePath' must be a file name and 'shapes' a list, got {name!r} and "
+                            f"{type(shapes).__name__}")
+            continue
         out.setdefault(Path(name).stem, [])
-        for sh in shapes:
-            kind = sh.get("shape_type", "polygon")
+        for i, sh in enumerate(shapes):
+            if not isinstance(sh, dict):
+                problems.append(f"{f}: shapes[{i}] must be an object, got {sh!r}")
+                continue
+            kind = sh.get("shape_type") or "polygon"
             if kind not in ("polygon", "line", "linestrip"):
                 continue
-            pts = np.array(sh.get("points", []), float).reshape(-1, 2)
+            pts = _pairs(sh["points"]) if sh.get("points") else np.zeros((0, 2))
             _add(out, problems, str(f), name, Shape("polygon" if kind == "polygon" else "line", pts))
     return out
 
@@ -205,17 +247,24 @@ def line_mask(points: np.ndarray, width_px: float, shape: tuple[int, int]) -> np
 
 
 def rasterise(shapes: list[Shape], shape: tuple[int, int], default_width_px: float) -> np.ndarray:
-    """The union of an image's shapes as a boolean mask of ``shape`` (rows, cols)."""
+    """The union of an image's shapes as a boolean mask of ``shape`` (rows, cols).
+
+    A shape that covers no pixel of the frame (outside it, or thinner than a pixel) is an error: an
+    annotated frame with an empty mask would teach "no needle here"."""
     mask = np.zeros(shape, bool)
     for s in shapes:
         if s.kind == "polygon":
             layer = np.zeros(shape, np.uint8)
             cv2.fillPoly(layer, [np.round(s.points).astype(np.int32)], 1)
-            mask |= layer > 0
+            part = layer > 0
         elif s.kind == "line":
-            mask |= line_mask(s.points, s.width_px or default_width_px, shape)
-        elif s.mask is not None:
-            if s.mask.shape != shape:
-                raise ValueError(f"RLE mask {s.mask.shape} differs from the image {shape}")
-            mask |= s.mask
+            part = line_mask(s.points, s.width_px or default_width_px, shape)
+        else:
+            if s.mask is None or s.mask.shape != shape:
+                raise ValueError(f"RLE mask {None if s.mask is None else s.mask.shape} differs from the image {shape}")
+            part = s.mask
+        if s.kind != "mask" and not part.any():
+            raise ValueError(f"{s.kind} {np.round(s.points, 1).tolist()[:3]} covers no pixel of the "
+                             f"{shape[1]} x {shape[0]} frame")
+        mask |= part
     return mask

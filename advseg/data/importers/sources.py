@@ -133,6 +133,13 @@ def _dicom_frames(path: Path) -> Iterator[SourceFrame]:
         times = np.cumsum([float(v) for v in ds.FrameTimeVector]) / 1000.0
     elif "FrameTime" in ds:
         times = np.arange(n) * float(ds.FrameTime) / 1000.0
+    if photometric == "PALETTE COLOR":  # the pixels are indices into the file's colour table
+        from pydicom.pixels import apply_color_lut
+
+        try:
+            arr = apply_color_lut(arr, ds)
+        except Exception as e:
+            raise SourceError(f"{path}: PALETTE COLOR without a usable colour table ({type(e).__name__}: {e})") from None
     for i in range(n):
         img = to_gray(arr[i], "RGB")  # pydicom's pixel_array gives YBR data as RGB
         if photometric == "MONOCHROME1":
