@@ -184,6 +184,10 @@ class Segmenter:
                 raise TypeError("format and file must be strings")
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
             raise CheckpointError(f"model={sidecar}: not an AdvSeg export description ({type(e).__name__}: {e})") from None
+        if not (isinstance(size, list) and len(size) == 2 and all(isinstance(v, int) and not isinstance(v, bool)
+                                                                   and v > 0 for v in size)) or multiple < 1:
+            raise CheckpointError(f"model={sidecar}: image_size={size!r} and multiple={multiple} must be [rows, cols] "
+                                  "positive integers and a positive integer")
         file = sidecar.parent / name
         folder = sidecar.parent.resolve()
         if Path(name).is_absolute() or ".." in Path(name).parts or not file.resolve().is_relative_to(folder):
@@ -198,6 +202,10 @@ class Segmenter:
         if net.input_shape is not None and all(isinstance(v, int) for v in net.input_shape) and net.input_shape != want:
             raise CheckpointError(f"model={file}: input {list(net.input_shape)} does not match {sidecar.name}'s "
                                   f"input_shape {list(want)}")
+        padded = tuple(-(-v // multiple) * multiple for v in size)
+        if want and padded != want:
+            raise CheckpointError(f"model={sidecar}: image_size {size} padded to a multiple of {multiple} is "
+                                  f"{list(padded)}, not the network's input_shape {list(want)}")
         thr = threshold if threshold is not None else float(spec.get("threshold", 0.5))
         return cls(None, Letterbox(tuple(size), multiple), spec.get("normalisation", "minmax"), thr, device,
                    crop or spec.get("crop") or "none", network=net, phase=spec.get("checkpoint_phase"), tta=tta)

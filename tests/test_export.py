@@ -207,3 +207,11 @@ def test_int8_export_is_calibrated_checked_on_masks_and_smaller(exports, tmp_pat
     assert min(ious) >= 0.7 and q.network.format == "onnx"
     with pytest.raises(export.ExportError, match="int8=true is supported for format=onnx"):
         export_model(ckpt, "openvino", tmp_path / "ov8", int8=True)
+
+
+@pytest.mark.parametrize("size", [None, [96, 96], [64], "64x64"])
+def test_an_export_whose_image_size_does_not_fit_its_network_is_refused(exports, tmp_path, size):
+    _, paths = exports
+    mj = _copy_export(paths["onnx"].parent, tmp_path / "exp", image_size=size)
+    with pytest.raises(CheckpointError, match="image_size"):
+        Segmenter.from_model(mj)

@@ -428,3 +428,35 @@ def test_a_bad_suite_file_is_one_line_and_trains_nothing(tmp_path, text, culprit
     proc = run("ablate", f"suite={suite}", f"paths.output_dir={out}")
     assert_one_line(proc, str(suite), culprit)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("key", ["generator.encoder_weights", "loss.terms.contextual.vgg_weights"])
+def test_a_crafted_pickle_as_weights_file_runs_nothing(tmp_path, sim_dataset, key):
+    MARKER.unlink(missing_ok=True)
+    crafted = tmp_path / "weights.pth"
+    with open(crafted, "wb") as f:
+        pickle.dump({"conv1.weight": _RunsCode()}, f)
+    out = tmp_path / "r"
+    args = tiny_train_overrides(out, sim_dataset) + ["debug=fast", f"{key}={crafted}"]
+    proc = run("train", *args)
+    assert_one_line(proc, f"{key}={crafted}", "refused")
+    assert not MARKER.exists() and not (out / "config.yaml").exists()
+
+
+def test_training_inputs_of_the_wrong_shape_are_one_line(tmp_path, sim_dataset):
+    """A splits file holding a list, a logger whose package is missing: one line each, exit 2, nothing trained."""
+    splits = tmp_path / "splits.json"
+    splits.write_text(json.dumps(["s0000_f0000"]))
+    out = tmp_path / "r"
+    base = tiny_train_overrides(out, sim_dataset) + ["debug=fast"]
+    assert_one_line(run("train", *base, f"data.splits_file={splits}"), str(splits), "must be an object")
+    assert not (out / "metrics.json").exists()
+    proc = run("train", *[a for a in base if not a.startswith("logger")], "logger=mlflow")
+    assert_one_line(proc, "logger=", "not installed")
+    assert not (out / "metrics.json").exists()
+
+
+def test_a_launcher_setup_that_is_not_a_list_of_lines_is_one_line(tmp_path):
+    out = tmp_path / "abl"
+    proc = run("ablate", "suite=table1_quick", "launcher.setup=5", f"paths.output_dir={out}")
+    assert_one_line(proc, "launcher.setup=5", "list of shell lines")

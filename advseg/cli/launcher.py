@@ -52,6 +52,10 @@ class LauncherConfig:
         if unknown:
             raise ValueError(f"launcher: unknown key(s) {unknown}")
         lc = cls(**d)
+        if not isinstance(lc.setup, list) or not all(isinstance(x, str) for x in lc.setup):
+            raise ValueError(f"launcher.setup={lc.setup!r}: must be a list of shell lines, e.g. ['module load cuda']")
+        if not isinstance(lc.slurm_additional_parameters, dict):
+            raise ValueError(f"launcher.slurm_additional_parameters={lc.slurm_additional_parameters!r}: must be a mapping")
         if lc.name not in LAUNCHERS:
             raise ValueError(f"launcher.name={lc.name!r}: must be one of {LAUNCHERS}")
         if int(lc.max_parallel) < 1:

@@ -81,6 +81,8 @@ def load_splits(path: str | Path) -> dict[str, list[str]]:
         raw = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as e:
         raise ValueError(f"{path}: cannot read splits ({e})") from None
+    if not isinstance(raw, dict):
+        raise ValueError(f"{path}: splits must be an object with 'train' and 'val' lists, got a {type(raw).__name__}")
     missing = [k for k in ("train", "val") if not isinstance(raw.get(k), list)]
     if missing:
         raise ValueError(f"{path}: missing split list(s) {missing}")

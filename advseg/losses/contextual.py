@@ -59,7 +59,9 @@ class VGGFeatures(nn.Module):
                     f"run time: place torchvision's {VGG19_FILE} at {default_vgg19_path()} (for 'imagenet'), pass "
                     "loss.terms.contextual.vgg_weights=/path/to/vgg19.pth, or vgg_weights=null for random features."
                 )
-            state = torch.load(path, map_location="cpu", weights_only=True)
+            from ..checkpoint import load_checkpoint  # refuses pickles that would run code, names the key
+
+            state = load_checkpoint(path, "loss.terms.contextual.vgg_weights")
             feats = {k[len("features."):]: v for k, v in state.items() if k.startswith("features.")}
             net.load_state_dict(feats or state)
             self.weights_source = str(path)

@@ -176,8 +176,10 @@ def load_encoder_weights(model: nn.Module, path: str | Path) -> None:
 
         state = load_file(str(path))
     else:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-        state = state.get("state_dict", state) if isinstance(state, dict) else state
+        from ..checkpoint import load_checkpoint  # refuses pickles that would run code, names the key
+
+        state = load_checkpoint(path, "generator.encoder_weights")
+        state = state.get("state_dict", state)
     if any(k.startswith("encoder.") for k in state):
         state = {k[len("encoder."):]: v for k, v in state.items() if k.startswith("encoder.")}
     own = model.encoder.state_dict()

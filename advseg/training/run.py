@@ -120,8 +120,13 @@ def build_logger(cfg: DictConfig):
         return False
     try:
         return instantiate(node)
-    except ImportError as e:
-        raise ConfigError(f"logger={node.get('_target_')}: its package is not installed ({e}); "
+    except Exception as e:  # Hydra wraps the ImportError of a missing package in its own exception
+        cause = e
+        while cause is not None and not isinstance(cause, ImportError):
+            cause = cause.__cause__ or cause.__context__
+        if cause is None and "ModuleNotFoundError" not in str(e) and "ImportError" not in str(e):
+            raise ConfigError(f"logger={node.get('_target_')}: cannot be built ({' '.join(str(e).split())[:200]})") from None
+        raise ConfigError(f"logger={node.get('_target_')}: its package is not installed ({cause or e}); "
                           f"e.g. pip install -e '.[mlflow]'") from None
 
 
