@@ -51,7 +51,11 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
 class ExportedNetwork:
     """An exported generator (ONNX Runtime, OpenVINO or TorchScript) behind one ``__call__``."""
 
-    def __init__(self, path: Path, fmt: str, threads: int | None = None, trust_torchscript: bool = False):
+    def __init__(self, path: Path, fmt: str, threads: int | None = None, trust_torchscript: bool = False,
+                 low_precision: bool = False):
+        """``low_precision`` (an ``fp16=true`` OpenVINO export): let OpenVINO compute in fp16/bf16 where the CPU
+        can; otherwise it computes in fp32 (its CPU default is bf16 on CPUs with AVX-512 BF16 or AMX, which
+        moves probabilities by up to 0.05)."""
         self.path, self.format = path, fmt
         if fmt == "torchscript" and not trust_torchscript:
             # torch.jit.load runs the file's scripted code (a crafted __setstate__ can write any file).
@@ -75,7 +79,8 @@ class ExportedNetwork:
                     core.set_property("CPU", {"INFERENCE_NUM_THREADS": int(threads)})
                 model = core.read_model(str(path))
                 self.input_shape = tuple(int(d) for d in model.inputs[0].get_partial_shape()[-2:].to_shape())
-                self._compiled = core.compile_model(model, "CPU")
+                self._compiled = core.compile_model(model, "CPU",
+                                                    {"INFERENCE_PRECISION_HINT": "f16" if low_precision else "f32"})
             elif fmt == "torchscript":
                 self._module = torch.jit.load(str(path), map_location="cpu").eval()
                 self.input_shape = None
@@ -197,7 +202,7 @@ class Segmenter:
         if require_check and not isinstance(spec.get("check"), dict):
             raise CheckpointError(f"model={sidecar}: has no check against its checkpoint (an interrupted or foreign "
                                   "export); export again with scripts/export.py")
-        net = ExportedNetwork(file, fmt, threads, trust_torchscript)
+        net = ExportedNetwork(file, fmt, threads, trust_torchscript, low_precision=bool(spec.get("fp16")))
         want = tuple(int(v) for v in spec.get("input_shape", []))
         if net.input_shape is not None and all(isinstance(v, int) for v in net.input_shape) and net.input_shape != want:
             raise CheckpointError(f"model={file}: input {list(net.input_shape)} does not match {sidecar.name}'s "

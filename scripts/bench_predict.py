@@ -176,8 +176,13 @@ def main() -> None:
     env = {**os.environ, "NO_ALBUMENTATIONS_UPDATE": "1", "OMP_NUM_THREADS": str(args.threads),
            "MKL_NUM_THREADS": str(args.threads)}
     (args.work / "bare.py").write_text(BARE)
-    backends = args.backends.split(",")
-    models = {b: (ckpt if b == "checkpoint" else export(ckpt, b, args.work, env)) for b in backends}
+    backends, models, refused = args.backends.split(","), {}, {}
+    for b in backends:
+        try:
+            models[b] = ckpt if b == "checkpoint" else export(ckpt, b, args.work, env)
+        except RuntimeError as e:  # the export's own check refused it: reported, not timed
+            refused[b] = str(e).split("error: ")[-1].strip().splitlines()[0]
+    backends = [b for b in backends if b in models]
     agree = {b: agreement(ckpt, m, video) for b, m in models.items() if b != "checkpoint"}
     results: dict[str, list] = {b: [] for b in backends} | {"bare": []}
     for _ in range(args.repeats):  # interleaved, so drift hits every row alike
@@ -198,7 +203,7 @@ def main() -> None:
     from advseg.training.meta import describe_hardware, git_commit, hardware
 
     n = results["bare"][0]["n"]
-    report = {"runs": results, "median": med, "frames": n, "video": str(video), "shape": list(shape),
+    report = {"refused": refused, "runs": results, "median": med, "frames": n, "video": str(video), "shape": list(shape),
               "threads": args.threads, "agreement": agree, "commit": git_commit(), "hardware": hardware(),
               "ckpt": str(ckpt), "target_fps": 30}
     labels = {"checkpoint": "`predict.py ckpt_path=` (PyTorch, checkpoint)",
@@ -227,6 +232,8 @@ def main() -> None:
         f"against the checkpoint on every 4th frame ({agree[next(iter(agree))]['frames'] if agree else 0} frames).", "",
         *md_table(["command", "frames/s (frame loop)", "ms / frame", "whole command (s)", "frames/s (whole command)",
                    "mask agreement with the checkpoint"], rows), "",
+        *([f"Refused by `scripts/export.py`'s check against the checkpoint (so not timed): "
+           + "; ".join(f"`{b}`: {why}" for b, why in refused.items()), ""] if refused else []),
         f"Target (issue #25): >= 30 frames/s end to end on 2 cores. The whole command includes start-up (imports, "
         "Hydra, loading the model) and the monitor plot.",
     ]
