@@ -99,7 +99,10 @@ def quantize_int8(onnx_path: Path, inputs: list[np.ndarray]) -> None:
             return None if x is None else {"image": x}
 
     pre = onnx_path.with_name("pre_" + onnx_path.name)
-    quant_pre_process(str(onnx_path), str(pre))
+    try:  # shape inference and graph fusion first, as ONNX Runtime recommends
+        quant_pre_process(str(onnx_path), str(pre))
+    except Exception:  # its symbolic shape inference fails on some graphs (UNet++): quantise the graph as it is
+        pre.write_bytes(onnx_path.read_bytes())
     quantize_static(str(pre), str(onnx_path), Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
                     weight_type=QuantType.QInt8, activation_type=QuantType.QUInt8)
     pre.unlink()

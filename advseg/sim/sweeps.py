@@ -153,13 +153,18 @@ def _worker_sweep(task: SweepTask) -> list[tuple[str, Frame]]:
     return _sweep_frames(task, *_WORKER)
 
 
-def default_workers(n_frames: int) -> int:
-    """Processes for a simulation: one per available core, but one for small jobs (start-up costs ~1 s)."""
+PARALLEL_MIN_PIXELS = 25_000_000  # about 10 s of rendering: below it, starting worker processes costs more
+
+
+def default_workers(n_frames: int, rows: int, cols: int) -> int:
+    """Processes for a simulation: one per available core for large jobs, else one. Each spawned worker
+    costs about 1-2 s to start (imports, the background library), so the quickstart's 640 frames of
+    128 x 128 (4 s in one process) are faster in one; the paper's 657 x 671 frames are not."""
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         cores = os.cpu_count() or 1
-    return 1 if n_frames < 64 else max(1, min(cores, 8))
+    return 1 if n_frames * rows * cols < PARALLEL_MIN_PIXELS else max(1, min(cores, 8))
 
 
 def simulate_dataset(
@@ -178,8 +183,8 @@ def simulate_dataset(
     """Write a dataset in the AdvSeg folder format; the same seed gives identical bytes.
 
     Each sweep draws from its own child of ``SeedSequence(seed)``, so sweep *k* does not depend on
-    how many sweeps are generated, nor on how many ``workers`` processes render them (default: one
-    per core for 64 frames or more). A share ``composite_fraction`` of the sweeps (spread evenly) are
+    how many sweeps are generated, nor on how many ``workers`` processes render them (default:
+    :func:`default_workers`). A share ``composite_fraction`` of the sweeps (spread evenly) are
     composites: each of their frames is a different real background (``cfg.background``) with its
     own needle, and no background serves two sweeps while the library lasts. Files are written to
     a temporary folder and moved into place, so an interrupted run never leaves a half-written dataset.
@@ -206,7 +211,8 @@ def simulate_dataset(
             picks = tuple(int(order[(j * frames_per_sweep + i) % len(backgrounds)]) for i in range(frames_per_sweep))
             j += 1
         tasks.append(SweepTask(k, m, child, frames_per_sweep, picks))
-    n_workers = default_workers(n_sweeps * frames_per_sweep) if workers is None else max(1, int(workers))
+    n_frames = n_sweeps * frames_per_sweep
+    n_workers = default_workers(n_frames, rows, cols) if workers is None else max(1, int(workers))
 
     def frames():
         if n_workers == 1 or n_sweeps == 1:
