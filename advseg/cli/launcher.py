@@ -11,6 +11,8 @@ later launcher can tell a job that is still running (not submitted twice) from o
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 import os
 import socket
 import subprocess
@@ -52,9 +54,9 @@ class LauncherConfig:
         if unknown:
             raise ValueError(f"launcher: unknown key(s) {unknown}")
         lc = cls(**d)
-        if not isinstance(lc.setup, list) or not all(isinstance(x, str) for x in lc.setup):
+        if isinstance(lc.setup, str) or not isinstance(lc.setup, Sequence) or not all(isinstance(x, str) for x in lc.setup):
             raise ValueError(f"launcher.setup={lc.setup!r}: must be a list of shell lines, e.g. ['module load cuda']")
-        if not isinstance(lc.slurm_additional_parameters, dict):
+        if not isinstance(lc.slurm_additional_parameters, Mapping):
             raise ValueError(f"launcher.slurm_additional_parameters={lc.slurm_additional_parameters!r}: must be a mapping")
         if lc.name not in LAUNCHERS:
             raise ValueError(f"launcher.name={lc.name!r}: must be one of {LAUNCHERS}")
