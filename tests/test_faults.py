@@ -85,7 +85,8 @@ def test_a_simulated_folder_made_with_other_settings_is_refused_unchanged(tmp_pa
     spec = ["data.simulate.n_sweeps=2", "data.simulate.frames_per_sweep=2", "data.simulate.image_size=[48,48]",
             "data.simulate.seed=0", f"data.root={root}"]
     proc = run("train", *spec, "sim.speckle.decorrelation=0.5", f"paths.output_dir={tmp_path / 'r'}")
-    assert_one_line(proc, f"data.root={root}", "sim.speckle.decorrelation: 0.15 there, 0.5 asked")
+    assert_one_line(proc, f"data.root={root}", "sim.speckle.decorrelation: 0.15 there, 0.5 asked",
+                    f"data=folder data.root={root}")  # the way to train on the folder as it is
     proc = run("train", *spec[:3], "data.simulate.seed=3", spec[4], f"paths.output_dir={tmp_path / 'r'}")
     assert_one_line(proc, "seed: 0 there, 3 asked")
     assert checksums(root) == before and not (tmp_path / "r").exists()

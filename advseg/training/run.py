@@ -79,7 +79,8 @@ def ensure_data(data: dict[str, Any], sim: dict[str, Any]) -> Path:
         if data.get("source") == "sim" and spec:
             stale = simulation_mismatch(root, spec, sim)
             if stale:
-                raise ValueError(f"data.root={root}: simulated with other settings ({stale}); delete the folder or "
+                raise ValueError(f"data.root={root}: simulated with other settings ({stale}); to train on it as it "
+                                 f"is, pass data=folder data.root={root}; to simulate it again, delete the folder or "
                                  "set data.root to another path")
         return root
     if data.get("source", "folder") != "sim" or not spec:
