@@ -26,7 +26,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow || test $$? -eq 5  # exit 5: no test is marked slow yet
+	$(PY) -m pytest -q -m slow || test $$? -eq 5  # exit 5 would mean no test is marked slow
 
 bench: $(STAMP)
 	$(PY) scripts/bench_data.py

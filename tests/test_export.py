@@ -188,6 +188,7 @@ def test_an_export_without_its_check_is_refused_and_a_killed_export_leaves_nothi
     assert json.loads(export_model(ckpt, "onnx", out).read_text())["check"]["frames"] == 4  # and a rerun works
 
 
+@pytest.mark.slow  # about a minute; run by make test-slow
 def test_int8_export_is_calibrated_checked_on_masks_and_smaller(exports, tmp_path, monkeypatch):
     """format=onnx int8=true: static int8 (ONNX Runtime) whose masks agree with the checkpoint's, or nothing."""
     import advseg.export as export

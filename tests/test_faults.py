@@ -394,6 +394,7 @@ def test_a_run_folders_config_runs_no_code_on_resume(tmp_path, tiny_run):
     assert not marker.exists() and checksums(run_dir) == before
 
 
+@pytest.mark.slow  # about a minute; run by make test-slow
 def test_one_run_folder_has_one_writer_and_a_stale_lock_is_taken_over(tmp_path, sim_dataset):
     """A live writer's .lock refuses a second train.py (exit 2, nothing written); a crashed writer's does not."""
     import socket
