@@ -9,8 +9,10 @@ with its checkpoint is deleted and refused.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
+import tempfile
 import uuid
 from pathlib import Path
 from typing import Any
@@ -98,14 +100,18 @@ def quantize_int8(onnx_path: Path, inputs: list[np.ndarray]) -> None:
             x = next(self.it, None)
             return None if x is None else {"image": x}
 
+    onnx_path = Path(onnx_path).resolve()
     pre = onnx_path.with_name("pre_" + onnx_path.name)
-    try:  # shape inference and graph fusion first, as ONNX Runtime recommends
-        quant_pre_process(str(onnx_path), str(pre))
-    except Exception:  # its symbolic shape inference fails on some graphs (UNet++): quantise the graph as it is
-        pre.write_bytes(onnx_path.read_bytes())
-    quantize_static(str(pre), str(onnx_path), Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
-                    weight_type=QuantType.QInt8, activation_type=QuantType.QUInt8)
-    pre.unlink()
+    # ONNX Runtime's tools leave temporary models and external-data files in the working directory
+    # when shape inference fails: run them in a scratch directory so none lands in the user's folder.
+    with tempfile.TemporaryDirectory(prefix="advseg-int8-") as scratch, contextlib.chdir(scratch):
+        try:  # shape inference and graph fusion first, as ONNX Runtime recommends
+            quant_pre_process(str(onnx_path), str(pre))
+        except Exception:  # its symbolic shape inference fails on some graphs (UNet++): quantise the graph as it is
+            pre.write_bytes(onnx_path.read_bytes())
+        quantize_static(str(pre), str(onnx_path), Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
+                        weight_type=QuantType.QInt8, activation_type=QuantType.QUInt8)
+        pre.unlink()
 
 
 def _export(generator: torch.nn.Module, fmt: str, path: Path, x: torch.Tensor, fp16: bool) -> None:

@@ -6,12 +6,13 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 import numpy as np
 import torch
 import torch.nn as nn
 
+from .adaptation import reestimate_batchnorm
 from .checkpoint import CheckpointError, load_state_into, load_training_checkpoint
 from .data.crop import CROP_MODES, CropBox, find_imaging_region
 from .data.datamodule import normalise
@@ -134,6 +135,7 @@ class Segmenter:
         self.crop, self.tta = crop, tta
         self.device = torch.device(device)
         self.phase = phase  # the training phase that wrote the weights (supervised | adversarial), when recorded
+        self.adapted_frames = 0  # frames the batch-norm statistics were re-estimated on (adapt=bn)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
@@ -214,6 +216,21 @@ class Segmenter:
         thr = threshold if threshold is not None else float(spec.get("threshold", 0.5))
         return cls(None, Letterbox(tuple(size), multiple), spec.get("normalisation", "minmax"), thr, device,
                    crop or spec.get("crop") or "none", network=net, phase=spec.get("checkpoint_phase"), tta=tta)
+
+    def adapt_batchnorm(self, frames: Iterable[np.ndarray]) -> int:
+        """``adapt=bn``: the generator's batch-norm statistics re-estimated on these native frames
+        (prepared as :meth:`predict` prepares them; one batch per input shape). Returns the count."""
+        if self.generator is None:
+            raise ValueError("adapt=bn needs a training checkpoint (ckpt_path=...): an export's normalisation is "
+                             "fixed in its graph")
+        groups: dict[tuple[int, ...], list[torch.Tensor]] = {}
+        for image in frames:
+            box = find_imaging_region(image) if self.crop == "auto" else CropBox.whole(image.shape)
+            xt, _ = self.prepare(box.crop(image))
+            groups.setdefault(tuple(xt.shape), []).append(xt)
+        batches = (torch.cat(g).contiguous(memory_format=torch.channels_last) for g in groups.values())
+        self.adapted_frames = reestimate_batchnorm(self.generator, batches)
+        return self.adapted_frames
 
     def _sync(self) -> None:
         if self.device.type == "cuda":

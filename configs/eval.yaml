@@ -21,6 +21,8 @@ threshold: null       # null: the run's validation threshold
 device: cpu
 crop: null            # null: the run's data.crop; auto: segment only the imaging field of screen captures
 tta: none             # flip: average the probabilities of each frame and its mirror image (2 passes)
+adapt: none             # bn: batch-norm statistics re-estimated on the data's own frames (a checkpoint only)
+adapt_frames: 64        # frames spread over the data for adapt=bn
 n_overlays: 8         # image | truth | prediction PNGs with the fitted needles
 continuity_threshold: 0.7
 

@@ -20,6 +20,8 @@ end_s: null
 threshold: null            # null: the run's validation threshold
 crop: null                 # null: the run's data.crop; auto: segment only the imaging field
 tta: none                  # flip: average the probabilities of each frame and its mirror image (2 passes)
+adapt: none                  # bn: batch-norm statistics re-estimated on the data's own frames (a checkpoint only)
+adapt_frames: 64             # frames spread over the data for adapt=bn
 device: cpu
 video: true                # write overlay_<recording>.mp4
 fps: 10

@@ -1,16 +1,20 @@
 """Domain-shift benchmark: one model per training-data recipe and seed, scored on data it never saw.
 
-Recipes (quickstart model: U-Net/resnet18 at 128 x 128, Dice + CL, supervised phase only):
-  sim            pure simulation, the paper's augmentation
-  composite      half the sweeps composites on real backgrounds, the paper's augmentation
-  composite+dr   composites + augment=domain
+Recipes:
+  quickstart     the quickstart experiment as it is (both phases, its own data and epochs)
+  sim            pure simulation, the paper's augmentation            } the older, cheaper budget:
+  composite      half the sweeps composites on real backgrounds       } supervised phase only,
+  composite+dr   composites + augment=domain                          } --epochs on --sweeps x --frames
   composite+dr+pt  the same, the generator initialised by scripts/pretrain.py on unlabelled frames
 Training backgrounds exclude one source entirely (default: usgra_ccby, a Mindray scanner).
 Test sets: (a) pure simulation, other seed; (b) composites on the held-out source only;
 (c) real needle-free frames never used in training (held-out files of the training sources and
-all of the held-out source), where any detected needle is a false positive.
+all of the held-out source), where any detected needle is a false positive (the false-needle share);
+(d) the shared real recording (../shared/real): its raw frames scored against the filled reference
+outlines of its outlined copy (advseg.data.importers.outlined), also with adapt=bn.
 
-    python scripts/bench_domain.py [--seeds 0 1 2] [--epochs 8] [--hold-out usgra_ccby]
+    python scripts/bench_domain.py [--seeds 0 1 2] [--recipes quickstart] [--hold-out usgra_ccby]
+    python scripts/bench_domain.py --render      # rewrite benchmarks/domain.md from domain.json
 
 Finished runs are reused (their folders under --work), so an interrupted benchmark resumes.
 """
@@ -31,27 +35,35 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+BUDGET = "budget"  # recipes trained at the --epochs/--sweeps/--frames budget, supervised phase only
 RECIPES = {
+    "quickstart": ["experiment=quickstart"],
     "sim": ["data.simulate.composite_fraction=0.0", "augment=paper"],
     "composite": ["data.simulate.composite_fraction=0.5", "augment=paper"],
     "composite+dr": ["data.simulate.composite_fraction=0.5", "augment=domain"],
     "composite+dr+pt": ["data.simulate.composite_fraction=0.5", "augment=domain"],
 }
-METRICS = ("iou", "tip_error_mm", "recall", "precision")
+METRICS = ("iou", "tip_error_mm", "recall", "precision", "axis_found")
+REAL = ROOT.parent / "shared" / "real"
 
 
 def _sources_list(sources: list[str]) -> str:
     return "[" + ",".join(sources) + "]"
 
 
-def build_test_sets(work: Path, train_sources: list[str], held: str, size: int) -> dict[str, Path]:
-    """(a) simulation, (b) composites on the held-out source, (c) real needle-free frames (empty masks)."""
+def build_test_sets(work: Path, train_sources: list[str], held: str, size: int, real: Path) -> dict[str, Path]:
+    """(a) simulation, (b) composites on the held-out source, (c) real needle-free frames (empty masks),
+    (d) the real recording with its reference outlines."""
+    from advseg.data.importers.outlined import import_outlined
+
     from advseg.sim import SimConfig, simulate_spec
     from advseg.sim.backgrounds import LIBRARY, library_sources
 
     spec = {"n_sweeps": 6, "frames_per_sweep": 10, "image_size": [size, size], "seed": 5000, "mode": "insertion"}
     sets = {"a_sim": work / "test_a_sim", "b_heldout_source": work / f"test_b_{held}",
-            "c_real_needle_free": work / "test_c_real"}
+            "c_real_needle_free": work / "test_c_real", "d_real_needle": work / "test_d_real_needle"}
+    if not (sets["d_real_needle"] / "dataset.json").exists():
+        import_outlined(real / "clarius_needle_outlined.mp4", real / "clarius_needle_raw.mp4", sets["d_real_needle"])
     if not (sets["a_sim"] / "dataset.json").exists():
         simulate_spec(sets["a_sim"], SimConfig(), {**spec, "composite_fraction": 0.0})
     if not (sets["b_heldout_source"] / "dataset.json").exists():
@@ -100,14 +112,26 @@ def run(cmd: list[str], log: Path) -> float:
     return time.time() - t0
 
 
-def score(ckpt: Path, data: Path, out: Path) -> dict:
+def score(ckpt: Path, data: Path, out: Path, adapt: str = "none") -> dict:
     from advseg.config import compose_config
     from advseg.evaluation import evaluate
 
     if (out / "metrics.json").exists():
         return json.loads((out / "metrics.json").read_text())
     return evaluate(compose_config("eval", [f"ckpt_path={ckpt}", f"data.root={data}", f"paths.output_dir={out}",
-                                            "n_overlays=0"]))
+                                            "n_overlays=4", f"adapt={adapt}"]))
+
+
+def recipe_hash(run_dir: Path) -> str:
+    """The run's config hash without its seeds: one value for every seed of a recipe."""
+    import yaml
+
+    from advseg.training.runkey import config_hash
+
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    cfg.pop("seed", None)
+    (cfg.get("data", {}).get("simulate") or {}).pop("seed", None)
+    return config_hash(cfg)
 
 
 def main() -> None:
@@ -122,7 +146,18 @@ def main() -> None:
     ap.add_argument("--recipes", nargs="+", default=list(RECIPES))
     ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_domain")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
+    ap.add_argument("--real", type=Path, default=REAL, help="folder with the shared real recording's two copies")
+    ap.add_argument("--render", action="store_true", help="only rewrite the md from the json")
     args = ap.parse_args()
+    unknown = [r for r in args.recipes if r not in RECIPES]
+    if unknown:
+        ap.error(f"--recipes: unknown {unknown}; choose from {list(RECIPES)}")
+    if args.render:
+        write_markdown(json.loads((args.out / "domain.json").read_text()), args.out)
+        return
+    missing = [n for n in ("clarius_needle_outlined.mp4", "clarius_needle_raw.mp4") if not (args.real / n).is_file()]
+    if missing:
+        ap.error(f"--real {args.real}: missing {', '.join(missing)} (the shared real recording)")
 
     from advseg.sim.backgrounds import library_sources
     from advseg.training.meta import git_commit, hardware
@@ -130,7 +165,7 @@ def main() -> None:
     train_sources = [s for s in library_sources() if s != args.hold_out]
     work = args.work
     work.mkdir(parents=True, exist_ok=True)
-    sets = build_test_sets(work, train_sources, args.hold_out, args.size)
+    sets = build_test_sets(work, train_sources, args.hold_out, args.size, args.real)
     py = sys.executable
     results: dict = {"recipes": {}, "train_sources": train_sources, "held_out_source": args.hold_out,
                      "seeds": args.seeds, "epochs": args.epochs, "commit": git_commit(), "hardware": hardware(),
@@ -148,27 +183,28 @@ def main() -> None:
                          f"paths.output_dir={pt_dir}", "overwrite=true"], work / f"pretrain-seed{seed}.log")
                 extra = [f"generator.init={pt_dir / 'pretrain.ckpt'}"]
             wall = None
-            if not (run_dir / "metrics.json").exists():
-                wall = run([py, "scripts/train.py", "experiment=quickstart", "loss=dice_cl",
-                            f"phases.supervised_epochs={args.epochs}", "phases.adversarial_epochs=0",
-                            f"seed={seed}", f"data.simulate.seed={seed}", f"data.simulate.n_sweeps={args.sweeps}",
-                            f"data.simulate.frames_per_sweep={args.frames}",
-                            f"data.simulate.image_size=[{args.size},{args.size}]",
-                            f"data.image_size=[{args.size},{args.size}]",
+            budget = [] if recipe == "quickstart" else [
+                "experiment=quickstart", "loss=dice_cl", f"phases.supervised_epochs={args.epochs}",
+                "phases.adversarial_epochs=0", f"data.simulate.n_sweeps={args.sweeps}",
+                f"data.simulate.frames_per_sweep={args.frames}", f"data.simulate.image_size=[{args.size},{args.size}]",
+                f"data.image_size=[{args.size},{args.size}]"]
+            if not (run_dir / "checkpoints" / "best.ckpt").exists():
+                wall = run([py, "scripts/train.py", *budget, *RECIPES[recipe], f"seed={seed}", f"data.simulate.seed={seed}",
                             f"sim.background.sources={_sources_list(train_sources)}", "sim.background.split=train",
                             f"paths.data_dir={work / 'data'}", f"paths.output_dir={run_dir}", "logger=none",
-                            "trainer.enable_progress_bar=false", *RECIPES[recipe], *extra], work / f"{recipe}-seed{seed}.log")
+                            "trainer.enable_progress_bar=false", *extra], work / f"{recipe}-seed{seed}.log")
             ckpt = run_dir / "checkpoints" / "best.ckpt"
             scores = {name: score(ckpt, root, run_dir / f"eval_{name}") for name, root in sets.items()}
-            row = {"seed": seed, "train_wall_s": wall, "ckpt": str(ckpt)}
+            scores["d_real_needle_bn"] = score(ckpt, sets["d_real_needle"], run_dir / "eval_d_real_needle_bn", "bn")
+            row = {"seed": seed, "train_wall_s": wall, "ckpt": str(ckpt), "config_hash": recipe_hash(run_dir)}
             for name, s in scores.items():
                 row[name] = {m: s[m]["mean"] for m in METRICS}
                 row[name]["false_needle_share"] = s["false_positive_frames"] / max(s["n_frames"], 1)
+                row[name]["n_frames"] = s["n_frames"]
             per_seed.append(row)
             print(json.dumps({"recipe": recipe, **row}), flush=True)
         results["recipes"][recipe] = per_seed
-        (args.out / "domain.json").write_text(json.dumps(results, indent=1, default=float))
-    write_markdown(results, args.out / "domain.md")
+        write_markdown(results, args.out)
 
 
 def _ms(values: list[float]) -> str:
@@ -178,36 +214,59 @@ def _ms(values: list[float]) -> str:
     return f"{v.mean():.3f} +- {v.std(ddof=1) if len(v) > 1 else 0.0:.3f}"
 
 
-def write_markdown(results: dict, path: Path) -> None:
-    hw = results["hardware"]
+def write_markdown(results: dict, out: Path) -> None:
+    """``domain.md`` (generated part + the kept commentary) and ``domain.json``, written whole."""
+    from advseg.report.benchmark import md_table, write_report
+    from advseg.training.meta import describe_hardware
+
+    held = results["held_out_source"]
     lines = [
         "# Domain-shift benchmark",
         "",
         f"Produced by `python scripts/bench_domain.py` at commit `{results['commit']}` on "
-        f"{hw.get('processor', 'cpu')}, {hw.get('platform', '')} ({hw.get('cpu_threads', '?')} torch threads, no GPU). "
-        f"Quickstart model (U-Net/resnet18, 128 x 128, Dice + CL), {results['epochs']} supervised epochs, best "
-        f"checkpoint by val IoU; seeds {results['seeds']} (model, split and data seed); mean +- std over seeds.",
+        f"{describe_hardware(results['hardware'])}. Seeds {results['seeds']} (model, split and data seed); "
+        f"mean +- std over seeds; best checkpoint by validation IoU. `quickstart` is the quickstart experiment as "
+        f"it is; the other recipes are the older budget ({results['epochs']} supervised epochs, no adversarial "
+        f"phase).",
         "",
         f"Training backgrounds: {', '.join(results['train_sources'])} (their `train` files). Held out entirely: "
-        f"**{results['held_out_source']}**.",
+        f"**{held}**.",
         "",
         "- (a) pure simulation, scenes of another seed;",
-        f"- (b) composites on **{results['held_out_source']}** backgrounds only (a scanner no model saw);",
-        "- (c) real needle-free frames never used in training: any needle found is a false positive.",
+        f"- (b) composites on **{held}** backgrounds only (a scanner no model saw);",
+        "- (c) = the issue's (e): real needle-free frames never used in training; the share of frames where a "
+        "needle is found (false needles);",
+        "- (d) the shared real recording (`../shared/real`, Clarius, in-plane insertion): its raw frames against "
+        "the filled reference outlines of its outlined copy (another network's output, a rough reference), every "
+        "outlined frame; `axis` is the share whose fitted needle lies within 3 degrees and 2 mm of the "
+        "reference's axis; `+bn` re-estimates the batch-norm statistics on 64 of the recording's frames "
+        "(`adapt=bn`).",
         "",
-        "| recipe | (a) IoU | (b) IoU | (b) tip error (mm) | (b) recall | (c) frames with a false needle |",
-        "|---|---|---|---|---|---|",
     ]
+    header = ["recipe", "config hash", "(a) IoU", "(b) IoU", "(b) tip error (mm)", "(c)/(e) false-needle share",
+              "(d) IoU", "(d) recall", "(d) precision", "(d) axis", "(d)+bn IoU", "(d)+bn axis"]
+    cols = [("a_sim", "iou"), ("b_heldout_source", "iou"), ("b_heldout_source", "tip_error_mm"),
+            ("c_real_needle_free", "false_needle_share"), ("d_real_needle", "iou"), ("d_real_needle", "recall"),
+            ("d_real_needle", "precision"), ("d_real_needle", "axis_found"), ("d_real_needle_bn", "iou"),
+            ("d_real_needle_bn", "axis_found")]
+
+    def cell(rows: list[dict], k: str, m: str) -> str:
+        return _ms([r[k][m] if k in r else None for r in rows])
+
+    table, per_seed = [], []
     for recipe, rows in results["recipes"].items():
-        a = [r["a_sim"]["iou"] for r in rows]
-        b = [r["b_heldout_source"]["iou"] for r in rows]
-        tip = [r["b_heldout_source"]["tip_error_mm"] for r in rows]
-        rec = [r["b_heldout_source"]["recall"] for r in rows]
-        c = [r["c_real_needle_free"]["false_needle_share"] for r in rows]
-        lines.append(f"| {recipe} | {_ms(a)} | {_ms(b)} | {_ms(tip)} | {_ms(rec)} | {_ms(c)} |")
-    lines += ["", "Targets (issue #10): (b) IoU >= 0.6 and tip error <= 1 mm; (a) no worse than 0.05 below `sim`; "
-              "(c) at most 0.05.", "", "Per seed: `benchmarks/domain.json` (checkpoints under `outputs/bench_domain/`)."]
-    path.write_text("\n".join(lines) + "\n")
+        hashes = sorted({r.get("config_hash", "?") for r in rows})
+        table.append([recipe, ", ".join(f"`{h}`" for h in hashes)] + [cell(rows, k, m) for k, m in cols])
+        per_seed += [[recipe, r["seed"]] + [cell([r], k, m).split(" ")[0] for k, m in cols] for r in rows]
+    lines += md_table(header, table)
+    lines += ["", "Targets (issue #26): (d) IoU >= 0.3 and axis >= 0.8 out of the box; (c)/(e) <= 0.10; "
+              "(b) >= 0.6; (a) within 0.05 of the `sim` recipe.", "", "Per seed:", ""]
+    lines += md_table(["recipe", "seed"] + header[2:], per_seed)
+    n_d = {r.get("d_real_needle", {}).get("n_frames") for rows in results["recipes"].values() for r in rows}
+    lines += ["", f"(d) frames scored: {', '.join(str(n) for n in sorted(v for v in n_d if v))}. Checkpoints and "
+              "each set's `per_image.csv` and overlays under `outputs/bench_domain/<recipe>-seed<k>/`; the numbers "
+              "per seed in `benchmarks/domain.json`."]
+    write_report(out, "domain", "\n".join(lines), results)
 
 
 if __name__ == "__main__":

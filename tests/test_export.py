@@ -199,7 +199,11 @@ def test_int8_export_is_calibrated_checked_on_masks_and_smaller(exports, tmp_pat
         export_model(ckpt, "onnx", tmp_path / "refused", int8=True)
     assert list((tmp_path / "refused").iterdir()) == []
     monkeypatch.setattr(export, "INT8_MIN_IOU", 0.8)  # the tiny test model is barely trained: its masks are ragged
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)  # ONNX Runtime's tools leave temporary files in the working directory: none may stay
     mj = export_model(ckpt, "onnx", tmp_path / "int8", int8=True)
+    assert list(cwd.iterdir()) == []
     spec = json.loads(mj.read_text())
     assert spec["int8"] is True and spec["check"]["min_mask_iou"] >= 0.8
     assert (tmp_path / "int8" / "model.onnx").stat().st_size < 0.5 * (paths["onnx"].parent / "model.onnx").stat().st_size

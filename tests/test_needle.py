@@ -223,3 +223,26 @@ def test_many_parts_some_joining_some_not():
     m[5:9, 5:9] = m[100:104, 150:154] = m[20:23, 100:104] = True  # three off-axis blobs
     n = find_needle(m)
     assert n.n_parts == 6 and n.angle_deg == pytest.approx(0.0, abs=0.5)
+
+
+def test_axis_found_along_a_partial_reference_and_not_off_it():
+    """A prediction on the reference's axis counts even where the reference covers only part of the
+    shaft; 3 mm beside it, or turned by 6 degrees, it does not (limits: 3 degrees and 2 mm)."""
+    shape, sp = (200, 300), (0.1, 0.1)
+    ref = band(shape, (60, 40), (120, 160), 2)  # the outline covers only the shaft's first part
+    along = band(shape, (90, 100), (150, 220), 2)  # the same axis, further along
+    r = evaluate_frame(along, ref, sp).metrics
+    assert r["axis_found"] == 1.0 and r["iou"] < 0.4
+    beside = band(shape, (60 + 30 * 2 / math.sqrt(5), 40 - 30 / math.sqrt(5)),
+                  (120 + 30 * 2 / math.sqrt(5), 160 - 30 / math.sqrt(5)), 2)  # 30 px = 3 mm off the axis
+    assert evaluate_frame(beside, ref, sp).metrics["axis_found"] == 0.0
+    t = math.radians(6)
+    c, s = math.cos(t), math.sin(t)
+    d = np.array([60.0, 120.0])  # (row, col) direction of the reference
+    d2 = np.array([d[0] * c + d[1] * s, -d[0] * s + d[1] * c])
+    turned = band(shape, (90 - d2[0] / 2, 100 - d2[1] / 2), (90 + d2[0] / 2, 100 + d2[1] / 2), 2)
+    assert evaluate_frame(turned, ref, sp).metrics["axis_found"] == 0.0
+    assert evaluate_frame(np.zeros(shape, bool), ref, sp).metrics["axis_found"] == 0.0  # nothing found
+    assert math.isnan(evaluate_frame(along, np.zeros(shape, bool), sp).metrics["axis_found"])  # no reference
+    assert summarise([evaluate_frame(along, ref, sp).metrics, evaluate_frame(beside, ref, sp).metrics]
+                     )["axis_found"]["mean"] == 0.5

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
+
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +19,7 @@ from omegaconf import DictConfig
 from ..config import ConfigError, check_number, to_plain
 from ..data.check import check_dataset
 from ..data.crop import CropBox, find_imaging_region
-from ..data.format import DatasetError, write_dataset
+from ..data.format import DatasetError, ImportedFrame, write_dataset
 from ..data.importers.annotations import FORMATS, parse_annotations, rasterise
 from ..data.importers.sources import (
     Recording,
@@ -31,13 +31,6 @@ from ..data.importers.sources import (
 
 CROPS = ("region", "auto", "none")
 UNANNOTATED = ("skip", "negative")
-
-
-@dataclass
-class ImportedFrame:
-    image: np.ndarray
-    mask: np.ndarray
-    record: dict = field(default_factory=dict)
 
 
 def _frame_id(rec: Recording, index: int, name: str | None) -> str:

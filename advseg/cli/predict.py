@@ -10,8 +10,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
+from ..adaptation import adapt_mode, spread_stream
 from ..config import to_dict
-from ..data.importers.sources import find_recordings, open_recording
+from ..data.importers.sources import find_recordings, open_recording, selected
 from ..jsonio import write_json
 from ..needle import DetectionConfig, MonitorConfig
 from ..prediction import FrameSelection, NoFramesSelected, predict_recordings
@@ -30,8 +31,12 @@ def predict(cfg: DictConfig) -> dict:
     kind = str(cfg.format)
     recs = [open_recording(p, kind) for p in find_recordings(cfg.src, kind)]
     spacing = recording_spacing(cfg, recs)
+    adapt, adapt_n = adapt_mode(cfg)
     seg = Segmenter.from_config(cfg)
     sel = FrameSelection(int(cfg.stride), cfg.get("start_s"), cfg.get("end_s"))
+    if adapt == "bn":  # the recordings' own statistics: frames spread over all of them, decoded once more
+        seg.adapt_batchnorm(spread_stream((fr.image for rec in recs for fr in rec.frames()
+                                           if selected(fr, sel.stride, sel.start_s, sel.end_s)), adapt_n))
     try:
         rows, wall = predict_recordings(recs, seg, spacing, out, DetectionConfig(**to_dict(cfg.needle)),
                                         MonitorConfig(**to_dict(cfg.misalignment)), sel, bool(cfg.get("video", True)),
@@ -43,7 +48,8 @@ def predict(cfg: DictConfig) -> dict:
     summary = {"n_frames": len(rows), "found_frames": int(sum(1 for r in rows if r["visible_length_mm"] > 0)),
                "flagged_frames": int(sum(r["misaligned"] for r in rows)), "wall_s": wall,
                "frames_per_s": len(rows) / wall if wall > 0 else None, "pixel_spacing_mm": list(spacing),
-               "model": str(cfg.get("model") or cfg.ckpt_path), "sources": [r.path.name for r in recs]}
+               "model": str(cfg.get("model") or cfg.ckpt_path), "sources": [r.path.name for r in recs],
+               "adapt": adapt, "adapted_frames": seg.adapted_frames}
     write_json(out / "summary.json", summary)
     print(f"{len(rows)} frames, needle found in {summary['found_frames']}, flagged {summary['flagged_frames']} "
           f"({summary['frames_per_s']:.1f} frames/s): {out / 'needle.csv'}, {out}/overlay_*.mp4, {out / 'length.png'}")

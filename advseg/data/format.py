@@ -164,6 +164,15 @@ def read_manifest(root: Path) -> list[dict[str, str]] | None:
         return list(csv.DictReader(f))
 
 
+@dataclass
+class ImportedFrame:
+    """One frame for :func:`write_dataset`: image, boolean needle mask and its manifest columns."""
+
+    image: np.ndarray
+    mask: np.ndarray
+    record: dict = field(default_factory=dict)
+
+
 def _encode_png(img: np.ndarray) -> bytes:
     ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 3])
     if not ok:

@@ -13,6 +13,7 @@ import numpy as np
 import yaml
 from omegaconf import DictConfig
 
+from ..adaptation import adapt_mode, spread
 from ..config import to_dict
 from ..data.check import check_dataset
 from ..data.format import (
@@ -107,6 +108,9 @@ def evaluate(cfg: DictConfig) -> dict:
     if sum(bool(v) for v in (cfg.get("model"), cfg.get("ckpt_path"), pred_dir)) != 1:
         raise ValueError("give exactly one of ckpt_path=RUN/checkpoints/best.ckpt, model=EXPORT/model.json or "
                          "predictions_dir=DIR")
+    adapt, adapt_n = adapt_mode(cfg)
+    if adapt != "none" and not ckpt:
+        raise ValueError(f"adapt={adapt} adapts a network: give ckpt_path=..., not predictions_dir=")
     if ckpt:
         refuse_training_frames(ckpt, root, data.get("split", "all"), bool(cfg.get("allow_train_frames", False)))
     splits_file = data.get("splits_file")
@@ -121,6 +125,8 @@ def evaluate(cfg: DictConfig) -> dict:
         from ..inference import Segmenter
 
         segmenter = Segmenter.from_config(cfg)
+        if adapt == "bn":  # transductive: the statistics of the frames being scored, never their masks
+            segmenter.adapt_batchnorm(read_png(frame_file(root / IMAGE_DIR, fid)) for fid in spread(ids, adapt_n))
     else:
         preds = list_stems(Path(pred_dir))
         missing = [i for i in ids if i not in preds]
@@ -176,6 +182,7 @@ def evaluate(cfg: DictConfig) -> dict:
         summary["by_mode"] = {m: summarise([r for r in rows if r.get("mode") == m]) for m in modes}
     summary["source"] = {"ckpt_path": str(ckpt) if ckpt else None, "predictions_dir": str(pred_dir) if pred_dir else None,
                          "checkpoint_phase": segmenter.phase if segmenter else None,
+                         "adapt": adapt, "adapted_frames": segmenter.adapted_frames if segmenter else 0,
                          "data_root": str(root), "split": data.get("split", "all"),
                          "pixel_spacing_mm": list(rep.info.pixel_spacing_mm),
                          "needle": to_dict(cfg.needle), "continuity_threshold": t_con}

@@ -25,7 +25,10 @@ from .determination import DetectedNeedle, DetectionConfig, find_needle
 
 T_CON = 0.7
 SUMMARY_KEYS = ("recall", "precision", "iou", "continuity", "tip_error_mm", "angle_error_deg", "center_error_mm",
-                "time_ms", "pipeline_time_ms")
+                "axis_found", "time_ms", "pipeline_time_ms")
+# A fitted needle is on the reference's axis within these (a partial reference outline still has the
+# shaft's axis, so this holds where IoU and tip error cannot).
+AXIS_MAX_DEG, AXIS_MAX_MM = 3.0, 2.0
 
 
 SUBSAMPLES = 4  # per pixel side: each mask pixel is a unit square of 4 x 4 sample points
@@ -87,6 +90,14 @@ def _line_distance_mm(needle: DetectedNeedle, point_rc: tuple[float, float], spa
     return float(abs(v[0] * d[1] - v[1] * d[0]))
 
 
+def on_axis(pred: DetectedNeedle, ref: DetectedNeedle, spacing: tuple[float, float],
+            max_deg: float = AXIS_MAX_DEG, max_mm: float = AXIS_MAX_MM) -> bool:
+    """Whether ``pred`` lies along ``ref``'s infinite axis: within ``max_deg`` of its orientation and
+    both of its ends within ``max_mm`` of the line."""
+    return (orientation_diff_deg(pred.angle_deg, ref.angle_deg) <= max_deg
+            and max(_line_distance_mm(ref, pred.tip, spacing), _line_distance_mm(ref, pred.tail, spacing)) <= max_mm)
+
+
 def point_distance_mm(a_rc, b_rc, spacing) -> float:
     sy, sx = spacing
     return float(math.hypot((a_rc[0] - b_rc[0]) * sy, (a_rc[1] - b_rc[1]) * sx))
@@ -121,10 +132,12 @@ def evaluate_frame(pred: np.ndarray, gt: np.ndarray, spacing: tuple[float, float
         m.update(tip_error_mm=point_distance_mm(pr_n.tip, gt_n.tip, spacing),
                  angle_error_deg=orientation_diff_deg(pr_n.angle_deg, gt_n.angle_deg),
                  center_error_mm=abs(_line_distance_mm(pr_n, centre, spacing) - _line_distance_mm(gt_n, centre, spacing)),
-                 pred_length_mm=pr_n.length_mm, gt_length_mm=gt_n.length_mm)
+                 pred_length_mm=pr_n.length_mm, gt_length_mm=gt_n.length_mm,
+                 axis_found=float(on_axis(pr_n, gt_n, spacing)))
     else:
         m.update(tip_error_mm=nan, angle_error_deg=nan, center_error_mm=nan,
-                 pred_length_mm=pr_n.length_mm if pr_n else nan, gt_length_mm=gt_n.length_mm if gt_n else nan)
+                 pred_length_mm=pr_n.length_mm if pr_n else nan, gt_length_mm=gt_n.length_mm if gt_n else nan,
+                 axis_found=0.0 if has_gt and gt_n is not None else nan)
     m["false_positive"] = float((not has_gt) and pr_n is not None)
     # A ground truth too small for the determination (a transverse crossing, a needle just entering)
     # cannot be "found" as a needle; such a frame is missed when no predicted pixel lies on it (recall 0).
