@@ -15,7 +15,7 @@ import torch.nn as nn
 from .adaptation import reestimate_batchnorm
 from .checkpoint import CheckpointError, load_state_into, load_training_checkpoint
 from .data.crop import CROP_MODES, CropBox, find_imaging_region
-from .data.datamodule import normalise
+from .data.normalise import normalise
 from .data.letterbox import Letterbox, LetterboxParams
 from .models import build_generator
 
@@ -128,6 +128,8 @@ class Segmenter:
             raise ValueError(f"tta={tta!r}: must be one of {list(TTA_MODES)}")
         if (generator is None) == (network is None):
             raise ValueError("Segmenter needs exactly one of a generator and an exported network")
+        if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not 0.0 < float(threshold) < 1.0:
+            raise ValueError(f"threshold={threshold!r}: must be a probability strictly between 0 and 1")
         # NHWC: oneDNN's faster convolution kernels on CPU (about 15 % per frame at 128 x 128).
         self.generator = generator.to(device, memory_format=torch.channels_last).eval() if generator is not None else None
         self.network = network

@@ -232,9 +232,9 @@ def main() -> None:
         f"against the checkpoint on every 4th frame ({agree[next(iter(agree))]['frames'] if agree else 0} frames).", "",
         *md_table(["command", "frames/s (frame loop)", "ms / frame", "whole command (s)", "frames/s (whole command)",
                    "mask agreement with the checkpoint"], rows), "",
-        *([f"Refused by `scripts/export.py`'s check against the checkpoint (so not timed): "
+        *(["Refused by `scripts/export.py`'s check against the checkpoint (so not timed): "
            + "; ".join(f"`{b}`: {why}" for b, why in refused.items()), ""] if refused else []),
-        f"Target (issue #25): >= 30 frames/s end to end on 2 cores. The whole command includes start-up (imports, "
+        "Target (issue #25): >= 30 frames/s end to end on 2 cores. The whole command includes start-up (imports, "
         "Hydra, loading the model) and the monitor plot.",
     ]
     md = write_report(args.out, "predict", "\n".join(lines), report)

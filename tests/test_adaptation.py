@@ -93,3 +93,30 @@ def test_eval_adapt_bn_on_a_checkpoint(tiny_run, sim_dataset, tmp_path):
     with pytest.raises(ValueError, match="adapt='nope'"):
         evaluate(compose_cfg("eval", common + [f"paths.output_dir={tmp_path / 'x'}", "adapt=nope"]))
     assert not (tmp_path / "x").exists()
+
+
+def test_predict_adapt_bn_equals_eval_adapt_bn_on_the_same_frames(tmp_path, tiny_run, sim_dataset):
+    """predict.py adapt=bn streams the recording's frames into the statistics; with every frame used,
+    its masks equal eval.py adapt=bn's frame by frame (same statistics, same network)."""
+    import csv
+
+    from advseg.cli.predict import predict
+    from advseg.evaluation import evaluate
+
+    ckpt = tiny_run / "checkpoints" / "last.ckpt"
+    n = len(list((sim_dataset / "images").glob("*.png")))
+    sp = json.loads((sim_dataset / "dataset.json").read_text())["pixel_spacing_mm"]
+    common = [f"ckpt_path={ckpt}", "threshold=0.3", "adapt=bn", f"adapt_frames={n + 10}"]
+    evaluate(compose_cfg("eval", common + [f"data.root={sim_dataset}", f"paths.output_dir={tmp_path / 'ev'}",
+                                           "allow_train_frames=true", "n_overlays=0"]))
+    summary = predict(compose_cfg("predict", common + [f"src={sim_dataset / 'images'}", "format=folder",
+                                                       f"pixel_spacing_mm=[{sp[0]},{sp[1]}]", "video=false",
+                                                       f"paths.output_dir={tmp_path / 'pr'}"]))
+    assert summary["adapt"] == "bn" and summary["adapted_frames"] == n
+    ev = list(csv.DictReader((tmp_path / "ev" / "per_image.csv").open()))
+    pr = list(csv.DictReader((tmp_path / "pr" / "needle.csv").open()))
+    assert len(ev) == len(pr) == n
+    for e, p in zip(ev, pr):
+        assert bool(int(p["found"])) == (e.get("pred_tip_row", "") != "")
+        if int(p["found"]):
+            assert float(p["tip_row"]) == pytest.approx(float(e["pred_tip_row"]), abs=1e-6)

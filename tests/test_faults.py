@@ -334,9 +334,36 @@ def test_staging_folders_of_a_killed_writer_are_removed(tmp_path):
     from advseg.sim import SimConfig, simulate_dataset
 
     out = tmp_path / "ds"
-    (out / ".staging-deadbeef" / "images").mkdir(parents=True)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (out / ".staging-deadbeef" / "images").mkdir(parents=True)  # an older writer's name, without a pid
+    (out / f".staging-{int(dead.stdout)}-0badcafe" / "images").mkdir(parents=True)  # its writer has exited
+    live = out / f".staging-{os.getpid()}-0fedcba9"  # a writer that still runs: another import into this folder
+    (live / "images").mkdir(parents=True)
+    (live / "images" / "x.png").write_bytes(b"in progress")
     simulate_dataset(out, SimConfig(), n_sweeps=2, frames_per_sweep=1, image_size=(32, 32), seed=0)
-    assert not list(out.glob(".staging-*")) and (out / "dataset.json").exists()
+    assert list(out.glob(".staging-*")) == [live] and (live / "images" / "x.png").read_bytes() == b"in progress"
+    assert (out / "dataset.json").exists()
+
+
+def test_interrupted_verbs_say_what_they_left():
+    from omegaconf import OmegaConf
+
+    from advseg.training.interrupt import interrupted_message
+
+    msg = {t: interrupted_message(OmegaConf.create({"task_name": t, "paths": {"output_dir": "/o"}}))
+           for t in ("predict", "import_data", "eval", "train")}
+    assert "wrote nothing" in msg["predict"] and "wrote nothing" in msg["import_data"]
+    assert "may be incomplete" in msg["eval"] and "checkpoint" not in msg["predict"] + msg["eval"]
+    assert "no checkpoint was written yet in /o" in msg["train"]
+
+
+@pytest.mark.parametrize("value", ["nan", "1.5"])
+def test_a_threshold_that_is_not_a_probability_is_one_line(tiny_run, sim_dataset, tmp_path, value):
+    out = tmp_path / "e"
+    proc = run("eval", f"ckpt_path={tiny_run / 'checkpoints' / 'best.ckpt'}", f"data.root={sim_dataset}",
+               "data.split=val", f"threshold={value}", f"paths.output_dir={out}")
+    assert_one_line(proc, f"threshold={float(value)!r}")
+    assert not out.exists()
 
 
 def test_a_study_whose_trials_all_failed_exits_non_zero(sim_dataset, tmp_path):

@@ -12,7 +12,7 @@ PKG = Path(__file__).resolve().parents[1] / "advseg"
 # Lowest first. A module may import its own package and any lower layer, never a higher one.
 LAYERS = [
     {"config", "transforms", "geometry", "stats", "jsonio", "checkpoint", "streaming"},
-    {"data", "metrics", "models", "losses", "report"},
+    {"data", "metrics", "models", "losses", "report", "adaptation"},
     {"sim", "needle"},
     {"inference", "training", "robot"},
     {"evaluation", "explain", "tune", "export", "prediction"},

@@ -8,7 +8,6 @@ is written: frames are staged and moved into place only when all is well.
 
 from __future__ import annotations
 
-import math
 import re
 
 from pathlib import Path
@@ -26,6 +25,7 @@ from ..data.importers.sources import (
     SourceError,
     find_recordings,
     open_recording,
+    recording_spacing,
     selected,
 )
 
@@ -35,27 +35,6 @@ UNANNOTATED = ("skip", "negative")
 
 def _frame_id(rec: Recording, index: int, name: str | None) -> str:
     return Path(name).stem if rec.kind == "folder" and name else f"{rec.path.stem}_f{index:05d}"
-
-
-def recording_spacing(cfg: DictConfig, recs: list[Recording]) -> tuple[float, float]:
-    """``pixel_spacing_mm`` when given, else the recordings' own (DICOM); refused when unknown."""
-    given = to_plain(cfg.get("pixel_spacing_mm"))
-    if given is not None:
-        if not (isinstance(given, list) and len(given) == 2 and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in given)):
-            raise ConfigError(f"pixel_spacing_mm={given!r}: must be [row_mm, col_mm], finite and > 0")
-        return float(given[0]), float(given[1])
-    bad = [f"{r.path.name} ({list(r.spacing_mm)} mm)" for r in recs if r.spacing_mm is not None
-           and not all(math.isfinite(v) and v > 0 for v in r.spacing_mm)]
-    if bad:
-        raise ConfigError(f"pixel_spacing_mm: {', '.join(bad[:5])} carry a pixel spacing that is not finite and > 0; "
-                          f"give pixel_spacing_mm=[row_mm,col_mm]")
-    known = [r.spacing_mm for r in recs if r.spacing_mm is not None]
-    missing = [r.path.name for r in recs if r.spacing_mm is None]
-    if missing:
-        raise ConfigError(f"pixel_spacing_mm: {', '.join(missing[:5])} carry no pixel spacing; give "
-                          f"pixel_spacing_mm=[row_mm,col_mm]")
-    return known[0]
 
 
 def _crop(cfg_crop: str, rec: Recording, image: np.ndarray) -> CropBox:
@@ -94,7 +73,7 @@ def import_data(cfg: DictConfig) -> Path:
                  for stem, names in by_stem.items() if len(names) > 1]
     if problems:
         raise DatasetError(Path(cfg.src), problems, what="import source")
-    spacing = recording_spacing(cfg, recs)
+    spacing = recording_spacing(to_plain(cfg.get("pixel_spacing_mm")), recs)
     width_px = float(cfg.needle_width_mm) / (0.5 * (spacing[0] + spacing[1]))
     used: set[str] = set()
 

@@ -13,6 +13,7 @@ from ..config import to_dict
 from ..data.format import IMAGE_DIR, MASK_DIR, list_stems, parse_info, read_png
 from ..jsonio import write_json
 from ..needle import DetectionConfig, MisalignmentMonitor, MonitorConfig
+from ..needle.monitor import plot_monitor
 from ..sim import Renderer, SimConfig
 from ..sim.sweeps import plan_misalignment_event, render_sweep
 
@@ -82,23 +83,3 @@ def run_monitor(cfg: DictConfig) -> dict:
     return summary
 
 
-def plot_monitor(rows: list[dict], summary: dict, path: Path) -> None:
-    """Shaft length, its ring-buffer mean and the monitor's flags per frame."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    f = [r["frame"] for r in rows]
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    ax.plot(f, [r["length_mm"] for r in rows], label="shaft length (mm)")
-    ax.plot(f, [r["reference_mm"] for r in rows], "--", label="ring-buffer mean (mm)")
-    flagged = [r["frame"] for r in rows if r["misaligned"]]
-    ax.scatter(flagged, [0] * len(flagged), marker="|", color="red", s=200, label="misaligned flag")
-    if "onset_frame" in summary:
-        ax.axvline(summary["onset_frame"], color="grey", ls=":", label="probe starts turning")
-    ax.set_xlabel("frame")
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)

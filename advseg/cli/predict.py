@@ -11,13 +11,12 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from ..adaptation import adapt_mode, spread_stream
-from ..config import to_dict
-from ..data.importers.sources import find_recordings, open_recording, selected
+from ..config import to_dict, to_plain
+from ..data.importers.sources import find_recordings, open_recording, recording_spacing, selected
 from ..jsonio import write_json
 from ..needle import DetectionConfig, MonitorConfig
+from ..needle.monitor import plot_monitor
 from ..prediction import FrameSelection, NoFramesSelected, predict_recordings
-from .import_data import recording_spacing
-from .monitor import plot_monitor
 
 
 def predict(cfg: DictConfig) -> dict:
@@ -30,7 +29,7 @@ def predict(cfg: DictConfig) -> dict:
         raise ValueError("give ckpt_path=RUN/checkpoints/best.ckpt or model=EXPORT/model.json")
     kind = str(cfg.format)
     recs = [open_recording(p, kind) for p in find_recordings(cfg.src, kind)]
-    spacing = recording_spacing(cfg, recs)
+    spacing = recording_spacing(to_plain(cfg.get("pixel_spacing_mm")), recs)
     adapt, adapt_n = adapt_mode(cfg)
     seg = Segmenter.from_config(cfg)
     sel = FrameSelection(int(cfg.stride), cfg.get("start_s"), cfg.get("end_s"))

@@ -21,26 +21,10 @@ from .format import (
     list_stems,
     read_manifest,
     read_png,
-    to_unit_float,
 )
 from .letterbox import Letterbox
+from .normalise import normalise
 from .splits import load_splits, make_splits, save_splits, sweep_of
-
-NORMALISATIONS = ("minmax", "unit", "zscore")
-
-
-def normalise(img: np.ndarray, mode: str) -> np.ndarray:
-    """Intensity normalisation: ``unit`` (by bit depth), ``minmax`` (per image, the paper's) or ``zscore``."""
-    x = to_unit_float(img)
-    if mode == "unit":
-        return x
-    if mode == "minmax":
-        lo, hi = float(x.min()), float(x.max())
-        return (x - lo) / (hi - lo) if hi > lo else np.zeros_like(x)
-    if mode == "zscore":
-        return (x - x.mean()) / (x.std() + 1e-6)
-    raise ValueError(f"normalise must be one of {NORMALISATIONS}, got '{mode}'")
-
 
 def frame_modes(root: Path) -> dict[str, str]:
     """Frame id -> its kind from the manifest (insertion, transverse, composite); empty without one."""

@@ -125,9 +125,30 @@ def write_template(root: Path) -> Path:
     return path
 
 
+def _writer_alive(folder: Path) -> bool:
+    """Whether the process named in a ``.staging-<pid>-<hex>`` folder still runs (no pid: an old writer's)."""
+    parts = folder.name.split("-")
+    if len(parts) < 3 or not parts[1].isdigit():
+        return False
+    try:
+        os.kill(int(parts[1]), 0)
+    except PermissionError:  # another user's live process
+        return True
+    except (OverflowError, OSError):  # no such process (ProcessLookupError), or not a pid at all
+        return False
+    return True
+
+
+def staging_name(prefix: str = ".staging") -> str:
+    """A staging folder's name: the writer's pid (so another writer leaves it alone) and a random part."""
+    return f"{prefix}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+
+
 def clean_staging(out: Path) -> list[Path]:
-    """Remove staging folders left by a killed writer (``.staging-*`` / ``.replaced-*``)."""
-    stale = [p for pat in (".staging-*", ".replaced-*") for p in Path(out).glob(pat) if p.is_dir()]
+    """Remove staging folders left by a killed writer (``.staging-*`` / ``.replaced-*``); a live
+    writer's are left alone, so two writers into one folder do not destroy each other's work."""
+    stale = [p for pat in (".staging-*", ".replaced-*") for p in Path(out).glob(pat)
+             if p.is_dir() and not _writer_alive(p)]
     for p in stale:
         shutil.rmtree(p, ignore_errors=True)
     return stale
@@ -192,7 +213,7 @@ def write_dataset(out: Path, frames: Iterable[tuple[str, object]], info: dict, o
         raise FileExistsError(f"{out} already holds a dataset ({', '.join(existing)}); pass overwrite=true to replace it")
     out.mkdir(parents=True, exist_ok=True)
     clean_staging(out)
-    stage = out / f".staging-{uuid.uuid4().hex[:8]}"
+    stage = out / staging_name()
     (stage / IMAGE_DIR).mkdir(parents=True)
     (stage / MASK_DIR).mkdir()
     try:
@@ -208,7 +229,7 @@ def write_dataset(out: Path, frames: Iterable[tuple[str, object]], info: dict, o
             w.writerows(rows)
         info = dict(info, n_frames=len(rows))
         (stage / INFO_FILE).write_text(json.dumps(info, indent=2, sort_keys=True, default=float))
-        trash = out / f".replaced-{uuid.uuid4().hex[:8]}"
+        trash = out / staging_name(".replaced")
         for name in existing:
             trash.mkdir(exist_ok=True)
             os.replace(out / name, trash / name)

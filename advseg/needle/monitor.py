@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -74,3 +75,25 @@ class MisalignmentMonitor:
         state = MonitorState(self.frame, needle, length, ref, dev, flag)
         self.frame += 1
         return state
+
+
+def plot_monitor(rows: list[dict], summary: dict, path: Path) -> None:
+    """Shaft length, its ring-buffer mean and the monitor's flags per frame."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f = [r["frame"] for r in rows]
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(f, [r["length_mm"] for r in rows], label="shaft length (mm)")
+    ax.plot(f, [r["reference_mm"] for r in rows], "--", label="ring-buffer mean (mm)")
+    flagged = [r["frame"] for r in rows if r["misaligned"]]
+    ax.scatter(flagged, [0] * len(flagged), marker="|", color="red", s=200, label="misaligned flag")
+    if "onset_frame" in summary:
+        ax.axvline(summary["onset_frame"], color="grey", ls=":", label="probe starts turning")
+    ax.set_xlabel("frame")
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -14,10 +14,19 @@ def last_checkpoint(run_dir: str | Path | None) -> Path | None:
     return last if last is not None and last.is_file() else None
 
 
+TRAINING_TASKS = ("train", "demo", "ablate", "tune", "pretrain")
+STAGED_TASKS = ("import_data", "predict", "simulate", "export")  # outputs move into place only when complete
+
+
 def interrupted_message(cfg: Any) -> str:
     out = select(cfg, "paths.output_dir")
     if not out:
         return "interrupted"
+    task = select(cfg, "task_name")
+    if task in STAGED_TASKS:
+        return f"interrupted; {task} wrote nothing: what {out} held before is as it was"
+    if task is not None and task not in TRAINING_TASKS:
+        return f"interrupted; what {task} wrote to {out} so far may be incomplete"
     last = last_checkpoint(out)
     if last is not None:
         return (f"interrupted; the last checkpoint is {last} (end of the last finished epoch); resume with: "

@@ -22,7 +22,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from ..config import ConfigError, check_number, check_size, to_dict
 from ..data.crop import CROP_MODES, find_imaging_region
-from ..data.datamodule import normalise
+from ..data.normalise import normalise
 from ..data.format import DatasetError, frame_folder, is_colour, read_png
 from ..data.letterbox import Letterbox
 from ..jsonio import write_json

@@ -11,7 +11,7 @@ from omegaconf import DictConfig
 
 from ..config import ConfigError, check_number, check_size, select, to_plain
 from ..data.crop import CROP_MODES
-from ..data.datamodule import NORMALISATIONS
+from ..data.normalise import NORMALISATIONS
 from .callbacks import SELECT_RULES
 
 # What a run folder's own config.yaml may instantiate on a resume without trust_run_config=true: a

@@ -7,6 +7,7 @@ and the ultrasound region's bounds as the crop; nothing that identifies a patien
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -14,6 +15,7 @@ from typing import Iterator
 import cv2
 import numpy as np
 
+from ...config import ConfigError
 from ..crop import CropBox
 from ..format import is_frame_file, read_png
 
@@ -213,3 +215,23 @@ def find_recordings(src: str | Path, kind: str) -> list[Path]:
     if not found:
         raise FileNotFoundError(f"src={src}: no {kind} files ({', '.join(s or 'no suffix' for s in suffixes)})")
     return found
+
+
+def recording_spacing(given: object, recs: list[Recording]) -> tuple[float, float]:
+    """``pixel_spacing_mm`` when given (a plain value), else the recordings' own (DICOM); refused when unknown."""
+    if given is not None:
+        if not (isinstance(given, list) and len(given) == 2 and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in given)):
+            raise ConfigError(f"pixel_spacing_mm={given!r}: must be [row_mm, col_mm], finite and > 0")
+        return float(given[0]), float(given[1])
+    bad = [f"{r.path.name} ({list(r.spacing_mm)} mm)" for r in recs if r.spacing_mm is not None
+           and not all(math.isfinite(v) and v > 0 for v in r.spacing_mm)]
+    if bad:
+        raise ConfigError(f"pixel_spacing_mm: {', '.join(bad[:5])} carry a pixel spacing that is not finite and > 0; "
+                          f"give pixel_spacing_mm=[row_mm,col_mm]")
+    known = [r.spacing_mm for r in recs if r.spacing_mm is not None]
+    missing = [r.path.name for r in recs if r.spacing_mm is None]
+    if missing:
+        raise ConfigError(f"pixel_spacing_mm: {', '.join(missing[:5])} carry no pixel spacing; give "
+                          f"pixel_spacing_mm=[row_mm,col_mm]")
+    return known[0]
