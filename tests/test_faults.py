@@ -489,3 +489,17 @@ def test_a_launcher_setup_that_is_not_a_list_of_lines_is_one_line(tmp_path):
     out = tmp_path / "abl"
     proc = run("ablate", "suite=table1_quick", "launcher.setup=5", f"paths.output_dir={out}")
     assert_one_line(proc, "launcher.setup=5", "list of shell lines")
+
+
+def test_an_output_folder_that_cannot_be_made_is_one_line(sim_dataset, tmp_path):
+    """A file where a folder must be: one line naming paths.output_dir, exit 2, the file unchanged."""
+    blocker = tmp_path / "a_file"
+    blocker.write_bytes(b"keep me")
+    proc = run("eval", f"predictions_dir={sim_dataset / 'masks'}", f"data.root={sim_dataset}",
+               f"paths.output_dir={blocker / 'sub' / 'out'}")
+    assert_one_line(proc, f"paths.output_dir={blocker / 'sub' / 'out'}", "cannot be created")
+    assert blocker.read_bytes() == b"keep me"
+    ok = tmp_path / "new" / "deeper" / "out"  # a folder that can be made is made by the verb as before
+    assert run("eval", f"predictions_dir={sim_dataset / 'masks'}", f"data.root={sim_dataset}",
+               f"paths.output_dir={ok}", "n_overlays=0").returncode == 0
+    assert (ok / "metrics.json").is_file()

@@ -66,7 +66,32 @@ def precheck(config_name: str, overrides: list[str]) -> Path | None:
         out = Path(str(cfg.paths.output_dir))
     except Exception:  # no paths node, or an unresolvable one: nothing to tidy
         return None
-    return None if out.exists() else out
+    if out.exists():
+        return None
+    problem = _cannot_create(out)
+    if problem:
+        print(f"error: paths.output_dir={out}: cannot be created ({problem})", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+    return out
+
+
+def _cannot_create(folder: Path) -> str | None:
+    """Why ``folder`` (missing) cannot be made, or ``None``: tried for real, then undone, so Hydra
+    fails on nothing of its own (a read-only or missing mount, a file where a folder must be)."""
+    made: list[Path] = []
+    for p in reversed([folder, *folder.parents]):
+        if p.exists():
+            continue
+        try:
+            p.mkdir()
+        except OSError as e:
+            for q in reversed(made):
+                q.rmdir()
+            return f"{e.strerror or type(e).__name__}: {e.filename or p}"
+        made.append(p)
+    for q in reversed(made):
+        q.rmdir()
+    return None
 
 
 def _remove_if_empty(folder: Path | None) -> None:
