@@ -357,14 +357,17 @@ def test_interrupted_verbs_say_what_they_left():
     assert "no checkpoint was written yet in /o" in msg["train"]
 
 
-@pytest.mark.parametrize("value", ["nan", "1.5"])
-def test_a_threshold_that_is_not_a_probability_is_one_line(tiny_run, sim_dataset, tmp_path, value):
+def test_a_threshold_that_is_not_a_probability_is_one_line(tiny_run, sim_dataset, tmp_path):
+    from advseg.inference import Segmenter
+
     out = tmp_path / "e"
     proc = run("eval", f"ckpt_path={tiny_run / 'checkpoints' / 'best.ckpt'}", f"data.root={sim_dataset}",
-               "data.split=val", f"threshold={value}", f"paths.output_dir={out}")
-    assert_one_line(proc, f"threshold={float(value)!r}")
+               "data.split=val", "threshold=nan", f"paths.output_dir={out}")
+    assert_one_line(proc, "threshold=nan")
     assert not out.exists()
-
+    for value in (0.0, 1.0, 1.5, -0.2, float("inf")):
+        with pytest.raises(ValueError, match="strictly between 0 and 1"):
+            Segmenter.from_checkpoint(tiny_run / "checkpoints" / "best.ckpt", threshold=value)
 
 def test_a_study_whose_trials_all_failed_exits_non_zero(sim_dataset, tmp_path):
     proc = run("tune", "hparams_search=paper", "n_trials=1", f"paths.output_dir={tmp_path / 't'}",
@@ -498,8 +501,8 @@ def test_an_output_folder_that_cannot_be_made_is_one_line(sim_dataset, tmp_path)
     proc = run("eval", f"predictions_dir={sim_dataset / 'masks'}", f"data.root={sim_dataset}",
                f"paths.output_dir={blocker / 'sub' / 'out'}")
     assert_one_line(proc, f"paths.output_dir={blocker / 'sub' / 'out'}", "cannot be created")
-    assert blocker.read_bytes() == b"keep me"
-    ok = tmp_path / "new" / "deeper" / "out"  # a folder that can be made is made by the verb as before
-    assert run("eval", f"predictions_dir={sim_dataset / 'masks'}", f"data.root={sim_dataset}",
-               f"paths.output_dir={ok}", "n_overlays=0").returncode == 0
-    assert (ok / "metrics.json").is_file()
+    assert blocker.read_bytes() == b"keep me" and sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+    from advseg.cli.entry import _cannot_create
+
+    ok = tmp_path / "new" / "deeper" / "out"  # one that can be made: tried, then undone for Hydra to make
+    assert _cannot_create(ok) is None and not (tmp_path / "new").exists()

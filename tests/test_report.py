@@ -10,6 +10,8 @@ import yaml
 
 from advseg.report.table import build_tables, compare, load_rows, write_report
 
+ROOT = Path(__file__).resolve().parents[1]
+
 METRICS = ("recall", "precision", "iou", "continuity", "tip_error_mm", "angle_error_deg", "center_error_mm", "time_ms")
 
 
@@ -96,3 +98,38 @@ def test_write_report_files_and_errors(runs, tmp_path):
         write_report(runs, out, baseline="Z")
     with pytest.raises(ValueError, match="no run folder"):
         write_report(tmp_path / "empty", out)
+
+
+def test_domain_benchmark_renders_every_set_and_keeps_its_commentary(tmp_path):
+    """benchmarks/domain.md: (a)-(d) per recipe as mean +- std over seeds, per-seed rows, the CPU and config
+    hash named, and the hand-written commentary kept when the script writes the file again."""
+    import importlib.util
+
+    from advseg.report.benchmark import COMMENTARY
+
+    spec = importlib.util.spec_from_file_location("bench_domain", ROOT / "scripts" / "bench_domain.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+
+    def row(seed, d_iou, axis):
+        sets = {k: {m: 0.5 for m in bench.METRICS} | {"false_needle_share": 0.25, "n_frames": 10}
+                for k in ("a_sim", "b_heldout_source", "c_real_needle_free")}
+        sets["d_real_needle"] = {m: 0.0 for m in bench.METRICS} | {"iou": d_iou, "axis_found": axis,
+                                                                   "false_needle_share": 0.0, "n_frames": 417}
+        sets["d_real_needle_bn"] = dict(sets["d_real_needle"], iou=d_iou + 0.1)
+        return {"seed": seed, "config_hash": "abc123", **sets}
+
+    results = {"recipes": {"quickstart": [row(0, 0.1, 0.2), row(1, 0.3, 0.4)]}, "train_sources": ["s1"],
+               "held_out_source": "s2", "seeds": [0, 1], "epochs": 8, "commit": "c0ffee",
+               "hardware": {"processor": "Test CPU", "cpu_flags": ["avx2"], "cpu_capability": "AVX2", "cpu_threads": 2}}
+    bench.write_markdown(results, tmp_path)
+    md = (tmp_path / "domain.md").read_text()
+    assert "commit `c0ffee`" in md and "Test CPU (avx2)" in md and "`abc123`" in md
+    line = next(x for x in md.splitlines() if x.startswith("| quickstart | `abc123`"))
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells[6] == "0.200 +- 0.141" and cells[9] == "0.300 +- 0.141" and cells[10] == "0.300 +- 0.141"
+    assert "| quickstart | 1 | " in md and "(d) frames scored: 417" in md
+    (tmp_path / "domain.md").write_text(md.split(COMMENTARY)[0] + COMMENTARY + "\n\nOur reading.\n")
+    bench.write_markdown(results, tmp_path)
+    assert (tmp_path / "domain.md").read_text().endswith(COMMENTARY + "\n\nOur reading.\n")
+    assert json.loads((tmp_path / "domain.json").read_text())["commit"] == "c0ffee"
