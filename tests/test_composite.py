@@ -174,6 +174,22 @@ def test_imaging_region_recovered_and_mapped_back(H, W, top, left, h, w, margin)
     assert CropBox.from_dict(box.to_dict()) == box
 
 
+REAL = Path(__file__).resolve().parents[2] / "shared" / "real" / "clarius_needle_raw.mp4"
+
+
+@pytest.mark.skipif(not REAL.is_file(), reason="needs the shared real recording beside the checkout")
+def test_the_field_of_the_shared_recording_is_not_its_noisy_edge():
+    """Frame 16 of the shared Clarius recording ends in 3 columns of encoder noise, the most textured
+    columns of the frame: the field is the tissue (at least 900 of 1080 columns), not a 2-px strip there."""
+    cap = cv2.VideoCapture(str(REAL))
+    for _ in range(17):
+        ok, frame = cap.read()
+    cap.release()
+    assert ok
+    box = find_imaging_region(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY))
+    assert box.left < 20 and box.width >= 900 and box.height >= 800, box
+
+
 def test_bad_background_folder_names_every_faulty_file(tmp_path):
     d = tmp_path / "bgs"
     _write_backgrounds(d, n=2)

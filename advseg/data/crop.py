@@ -128,8 +128,11 @@ def find_imaging_region(img: np.ndarray, min_fraction: float = 0.15, thr: float 
     inner_r = slice(y + bh // 4, y + bh - bh // 4)
     inner_c = slice(x + bw // 4, x + bw - bw // 4)
     row_frac, col_frac = tex[:, inner_c].mean(axis=1), tex[inner_r, :].mean(axis=0)
-    mid_r = y + int(np.argmax(row_frac[y:y + bh]))
-    mid_c = x + int(np.argmax(col_frac[x:x + bw]))
+    # Start from the most textured band about k wide, not the single most textured row or column: a
+    # few noisy lines at the frame's edge (video encoders leave them) would otherwise win.
+    band = np.ones(k) / k
+    mid_r = y + int(np.argmax(np.convolve(row_frac, band, "same")[y:y + bh]))
+    mid_c = x + int(np.argmax(np.convolve(col_frac, band, "same")[x:x + bw]))
     run = max(3, k // 3)
     top, bottom = _extent(row_frac, mid_r, gap, run, 3 * k)
     left, right = _extent(col_frac, mid_c, gap, run, 3 * k)
