@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import numbers
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -128,8 +129,8 @@ class Segmenter:
             raise ValueError(f"tta={tta!r}: must be one of {list(TTA_MODES)}")
         if (generator is None) == (network is None):
             raise ValueError("Segmenter needs exactly one of a generator and an exported network")
-        if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not 0.0 < float(threshold) < 1.0:
-            raise ValueError(f"threshold={threshold!r}: must be a probability strictly between 0 and 1")
+        if isinstance(threshold, bool) or not isinstance(threshold, numbers.Real) or not 0.0 <= float(threshold) <= 1.0:
+            raise ValueError(f"threshold={threshold!r}: must be a probability, 0 to 1")
         # NHWC: oneDNN's faster convolution kernels on CPU (about 15 % per frame at 128 x 128).
         self.generator = generator.to(device, memory_format=torch.channels_last).eval() if generator is not None else None
         self.network = network

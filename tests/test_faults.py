@@ -365,8 +365,8 @@ def test_a_threshold_that_is_not_a_probability_is_one_line(tiny_run, sim_dataset
                "data.split=val", "threshold=nan", f"paths.output_dir={out}")
     assert_one_line(proc, "threshold=nan")
     assert not out.exists()
-    for value in (0.0, 1.0, 1.5, -0.2, float("inf")):
-        with pytest.raises(ValueError, match="strictly between 0 and 1"):
+    for value in (1.5, -0.2, float("inf"), "0.5"):
+        with pytest.raises(ValueError, match="must be a probability, 0 to 1"):
             Segmenter.from_checkpoint(tiny_run / "checkpoints" / "best.ckpt", threshold=value)
 
 def test_a_study_whose_trials_all_failed_exits_non_zero(sim_dataset, tmp_path):
