@@ -130,7 +130,10 @@ def recipe_hash(run_dir: Path) -> str:
 
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     cfg.pop("seed", None)
-    (cfg.get("data", {}).get("simulate") or {}).pop("seed", None)
+    data = cfg.get("data") or {}
+    for key in ("seed", "root", "splits_out"):  # the seed, and the folders named after it
+        data.pop(key, None)
+    (data.get("simulate") or {}).pop("seed", None)
     return config_hash(cfg)
 
 
