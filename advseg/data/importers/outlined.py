@@ -79,8 +79,8 @@ def outline_mask(bgr: np.ndarray) -> np.ndarray | None:
     edge = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0][0][:, 0]
     near = cv2.dilate(red, np.ones((5, 5), np.uint8))[edge[:, 1], edge[:, 0]] > 0
     stroke = len(best) / max(cv2.arcLength(hull, True) * float(near.mean()), 1.0)
-    inside = cv2.distanceTransform(np.pad(mask, 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
-    return inside > stroke / 2
+    inside = cv2.distanceTransform(np.pad(mask, 1), cv2.DIST_L2, 5)[1:-1, 1:-1] > stroke / 2
+    return inside if inside.any() else None  # a stroke that encloses nothing is no outline
 
 
 def ruler_spacing_mm(frame: np.ndarray, tick_mm: float = 2.0, band: tuple[int, int] | None = None) -> float:
