@@ -228,12 +228,15 @@ class Segmenter:
                              "fixed in its graph")
         groups: dict[tuple[int, ...], list[torch.Tensor]] = {}
         for image in frames:
-            box = find_imaging_region(image) if self.crop == "auto" else CropBox.whole(image.shape)
-            xt, _ = self.prepare(box.crop(image))
+            xt, _ = self.prepare(self.field(image).crop(image))
             groups.setdefault(tuple(xt.shape), []).append(xt)
         batches = (torch.cat(g).contiguous(memory_format=torch.channels_last) for g in groups.values())
         self.adapted_frames = reestimate_batchnorm(self.generator, batches)
         return self.adapted_frames
+
+    def field(self, image: np.ndarray) -> CropBox:
+        """The part of a native frame the network sees: the imaging field (``crop="auto"``) or all of it."""
+        return find_imaging_region(image) if self.crop == "auto" else CropBox.whole(image.shape)
 
     def _sync(self) -> None:
         if self.device.type == "cuda":
@@ -250,7 +253,7 @@ class Segmenter:
     def predict(self, image: np.ndarray) -> Prediction:
         """Segment one native grayscale frame (uint8 or uint16)."""
         t0 = time.perf_counter()
-        box = find_imaging_region(image) if self.crop == "auto" else CropBox.whole(image.shape)
+        box = self.field(image)
         xt, p = self.prepare(box.crop(image))
         self._sync()
         t1 = time.perf_counter()

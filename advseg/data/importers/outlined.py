@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 from ..format import ImportedFrame, write_dataset
-from .sources import SourceError, _open_video
+from .sources import SourceError, _video_frames
 
 RED_MIN = 40  # red minus the larger of green and blue: the outline after H.264's chroma blur
 MERGE_PX = 6  # stroke pieces closer than this belong to one outline
@@ -127,10 +127,9 @@ def register_copy(raw: np.ndarray, copy: np.ndarray, scales: np.ndarray | None =
     return best
 
 
-def register_recordings(raw_video: str | Path, copy_video: str | Path, samples: int = 9) -> Registration:
-    """One registration for a whole copy: the scale from its middle frame, the offset as the median
-    over ``samples`` frames (the same frame index in both videos)."""
-    raw, copy = _frames(raw_video, grey=True), _frames(copy_video, grey=True)
+def register_recordings(raw: list[np.ndarray], copy: list[np.ndarray], samples: int = 9) -> Registration:
+    """One registration for a whole copy (grey frames of both videos): the scale from its middle
+    frame, the offset as the median over ``samples`` frames (the same frame index in both)."""
     n = min(len(raw), len(copy))
     mid = n // 2
     scale = register_copy(raw[mid], copy[mid]).scale
@@ -140,19 +139,7 @@ def register_recordings(raw_video: str | Path, copy_video: str | Path, samples: 
 
 
 def _frames(path: str | Path, grey: bool) -> list[np.ndarray]:
-    cap = _open_video(Path(path))
-    out = []
-    try:
-        while True:
-            ok, f = cap.read()
-            if not ok:
-                break
-            out.append(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) if grey else f)
-    finally:
-        cap.release()
-    if not out:
-        raise SourceError(f"{path}: the video has no readable frames")
-    return out
+    return [fr.image for fr in _video_frames(Path(path), grey)]
 
 
 def to_raw(mask: np.ndarray, reg: Registration, raw_shape: tuple[int, int]) -> np.ndarray:
@@ -169,13 +156,13 @@ def import_outlined(copy_video: str | Path, raw_video: str | Path, out: str | Pa
     The images are the raw recording's own frames, so no trace of the drawn outline is in them; the
     spacing is read off the raw frames' depth ruler.
     """
-    reg = register_recordings(raw_video, copy_video)
-    raw = _frames(raw_video, grey=True)
+    raw, copy = _frames(raw_video, grey=True), _frames(copy_video, grey=False)  # each decoded once
+    reg = register_recordings(raw, [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in copy])
     spacing = ruler_spacing_mm(raw[0])
     stem = Path(raw_video).stem
 
     def frames():
-        for i, bgr in enumerate(_frames(copy_video, grey=False)):
+        for i, bgr in enumerate(copy):
             mask = outline_mask(bgr) if i < len(raw) else None
             if mask is not None:
                 yield f"{stem}_f{i:05d}", ImportedFrame(raw[i], to_raw(mask, reg, raw[i].shape), {"sweep": stem, "frame": i})

@@ -157,7 +157,8 @@ def _open_video(path: Path) -> cv2.VideoCapture:
     return cap
 
 
-def _video_frames(path: Path) -> Iterator[SourceFrame]:
+def _video_frames(path: Path, grey: bool = True) -> Iterator[SourceFrame]:
+    """Every frame of a video, grey (default) or as OpenCV's BGR colour."""
     cap = _open_video(path)
     fps = cap.get(cv2.CAP_PROP_FPS) or 0.0
     i = 0
@@ -166,7 +167,7 @@ def _video_frames(path: Path) -> Iterator[SourceFrame]:
             ok, frame = cap.read()
             if not ok:
                 break
-            yield SourceFrame(to_gray(frame, "BGR"), i, i / fps if fps > 0 else None)
+            yield SourceFrame(to_gray(frame, "BGR") if grey else frame, i, i / fps if fps > 0 else None)
             i += 1
     finally:
         cap.release()
