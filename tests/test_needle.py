@@ -2,6 +2,7 @@
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -246,3 +247,60 @@ def test_axis_found_along_a_partial_reference_and_not_off_it():
     assert math.isnan(evaluate_frame(along, np.zeros(shape, bool), sp).metrics["axis_found"])  # no reference
     assert summarise([evaluate_frame(along, ref, sp).metrics, evaluate_frame(beside, ref, sp).metrics]
                      )["axis_found"]["mean"] == 0.5
+
+
+def _layered(angle_deg: float, shape=(200, 300), period_px: float = 12.0, seed: int = 0) -> np.ndarray:
+    """Speckle-like noise over bright stripes (tissue layers) at ``angle_deg`` (from +column towards +row)."""
+    rr, cc = np.mgrid[: shape[0], : shape[1]].astype(float)
+    t = np.radians(angle_deg)
+    across = -cc * np.sin(t) + rr * np.cos(t)
+    layers = 0.5 + 0.5 * np.cos(2 * np.pi * across / period_px)
+    return (120 * layers + np.random.default_rng(seed).normal(0, 10, shape)).clip(0, 255).astype(np.uint8)
+
+
+def _line_mask(angle_deg: float, shape=(200, 300), length_px: float = 160, width_px: int = 3,
+               centre=(100, 150)) -> np.ndarray:
+    t = np.radians(angle_deg)
+    d = np.array([np.cos(t), np.sin(t)]) * length_px / 2
+    a = (int(centre[1] - d[0]), int(centre[0] - d[1]))
+    b = (int(centre[1] + d[0]), int(centre[0] + d[1]))
+    return cv2.line(np.zeros(shape, np.uint8), a, b, 1, width_px) > 0
+
+
+def test_shape_check_accepts_a_needle_across_the_layers():
+    from advseg.geometry import orientation_diff_deg
+    from advseg.needle.shape import check_needle_shape
+
+    res = check_needle_shape(_line_mask(25), _layered(0), spacing=(0.1, 0.1))
+    assert res.ok, res.reasons
+    assert res.length_mm == pytest.approx(16.0, abs=0.6) and res.width_mm == pytest.approx(0.45, abs=0.1)
+    assert res.angle_deg == pytest.approx(25, abs=1) and orientation_diff_deg(res.layer_angle_deg, 0) < 3
+    assert res.bend_mm < 0.1
+
+
+def test_shape_check_rejects_a_layer_parallel_line():
+    from advseg.geometry import orientation_diff_deg
+    from advseg.needle.shape import check_needle_shape
+
+    res = check_needle_shape(_line_mask(20), _layered(20), spacing=(0.1, 0.1))
+    assert not res.ok and any("parallel to the tissue layers" in r for r in res.reasons)
+    assert orientation_diff_deg(res.layer_angle_deg, 20) < 3
+    assert check_needle_shape(_line_mask(40), _layered(20), spacing=(0.1, 0.1)).ok  # 20 deg apart: a needle
+
+
+def test_shape_check_rejects_a_curved_band_and_other_shapes():
+    from advseg.needle.shape import check_needle_shape
+
+    img = _layered(0)
+    arc = cv2.ellipse(np.zeros((200, 300), np.uint8), (150, 200), (120, 120), 0, 180, 270, 1, 3) > 0
+    res = check_needle_shape(arc, img, spacing=(0.1, 0.1))
+    assert not res.ok and any("off straight" in r for r in res.reasons) and res.bend_mm > 0.5
+    wide = check_needle_shape(_line_mask(25, width_px=40), img, spacing=(0.1, 0.1))
+    assert any("width" in r for r in wide.reasons)
+    short = check_needle_shape(_line_mask(25, length_px=30), img, spacing=(0.1, 0.1))
+    assert any("length" in r for r in short.reasons)
+    steep = check_needle_shape(_line_mask(85), img, spacing=(0.1, 0.1))
+    assert any("insertion range" in r for r in steep.reasons)
+    two = _line_mask(25, centre=(60, 150)) | _line_mask(25, centre=(150, 150))
+    assert check_needle_shape(two, img, spacing=(0.1, 0.1)).reasons == ["2 parts (needs exactly one)"]
+    assert not check_needle_shape(np.zeros((200, 300), bool), img).ok

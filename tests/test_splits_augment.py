@@ -173,3 +173,60 @@ def test_epoch_samples_walk_a_stream_of_permutations():
     again.set_epoch(2)
     assert [key % n for key in again] == epochs[2]
     assert len(EpochSampler(n, seed=3, shuffle=False, samples=k)) == n  # validation ignores it
+
+
+def _negatives(root, n=3, size=(80, 100)):
+    """``n`` needle-free frames, each a constant grey level 10 * (i + 1), with empty masks."""
+    from advseg.data.format import ImportedFrame, write_dataset
+
+    frames = ((f"neg{i}", ImportedFrame(np.full(size, 10 * (i + 1), np.uint8), np.zeros(size, bool), {"sweep": "neg", "frame": i}))
+              for i in range(n))
+    return write_dataset(root, frames, {"pixel_spacing_mm": [0.1, 0.1], "name": "negatives"})
+
+
+def test_mix_adds_its_share_of_every_epoch_to_training_only(sim_dataset, tmp_path):
+    """data.mix: share 0.25 of each epoch's frames come from the extra folder, cycled evenly, never in val."""
+    neg = _negatives(tmp_path / "neg")
+    dm = NeedleDataModule(sim_dataset, image_size=(64, 64), batch_size=4, seed=0, mix=[{"root": str(neg), "share": 0.25}])
+    dm.setup("fit")
+    n_main = len(dm.splits["train"])
+    train = dm.datasets["train"]
+    assert len(train) - n_main == round(0.25 * n_main / 0.75)
+    ids = [b for batch in dm.train_dataloader() for b in batch["id"]]
+    assert sum(i.startswith("neg") for i in ids) / len(ids) == pytest.approx(0.25, abs=0.02)
+    assert not any(i.startswith("neg") for i in dm.splits["val"])
+    # three epochs cycle the three frames equally often, each draw with its own key
+    draws = [train[e * len(train) + i]["id"] for e in range(3) for i in range(n_main, len(train))]
+    counts = {f"neg{k}": draws.count(f"neg{k}") for k in range(3)}
+    assert max(counts.values()) - min(counts.values()) <= 1 and sum(counts.values()) == len(draws)
+    item = train[n_main]
+    assert item["mask"].sum() == 0 and item["image"].shape == (1, 64, 64)
+
+
+@pytest.mark.parametrize("mix, match", [
+    ([{"root": "X", "share": 1.2}], r"data.mix\[0\].share=1.2"),
+    ([{"root": "X", "share": 0.6}, {"root": "X", "share": 0.5}], "shares sum to 1.1"),
+    ([{"share": 0.2}], r"data.mix\[0\]="),
+    ([{"root": "X", "share": True}], r"data.mix\[0\].share=True"),
+])
+def test_mix_refuses_bad_entries(sim_dataset, mix, match):
+    with pytest.raises(ValueError, match=match):
+        NeedleDataModule(sim_dataset, mix=mix)
+
+
+def test_evaluation_only_folders_are_never_trained_on(sim_dataset, tmp_path):
+    """An outlined reference (evaluation_only) is refused as data.root and in data.mix, allowed as test_root."""
+    import json
+    import shutil
+
+    ref = tmp_path / "ref"
+    shutil.copytree(sim_dataset, ref)
+    info = json.loads((ref / "dataset.json").read_text())
+    (ref / "dataset.json").write_text(json.dumps({**info, "evaluation_only": True}))
+    with pytest.raises(ValueError, match=r"data.root=.*evaluation_only"):
+        NeedleDataModule(ref).setup("fit")
+    with pytest.raises(ValueError, match=r"data.mix\[0\].root=.*evaluation_only"):
+        NeedleDataModule(sim_dataset, mix=[{"root": str(ref), "share": 0.2}]).setup("fit")
+    dm = NeedleDataModule(sim_dataset, test_root=ref, image_size=(64, 64))
+    dm.setup("test")
+    assert len(dm.datasets["test"]) == len(list((ref / "images").iterdir()))

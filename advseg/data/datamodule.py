@@ -145,11 +145,79 @@ class NeedleDataset(Dataset):
                 "mode": self.modes.get(self.ids[i], "")}
 
 
+class MixedDataset(Dataset):
+    """The training split plus extra folders, each a set share of every epoch's frames.
+
+    With ``n`` split frames and shares ``s_j`` (sum < 1), extra folder ``j`` adds
+    ``round(s_j * n / (1 - sum s))`` draws per epoch; a folder smaller than that is cycled, so every
+    frame of it is drawn equally often and each draw has its own augmentation seed.
+    Keys are ``epoch * len + index`` as for :class:`NeedleDataset`.
+    """
+
+    def __init__(self, main: NeedleDataset, extras: Sequence[tuple[NeedleDataset, float]]):
+        self.main, self.extras = main, [ds for ds, _ in extras]
+        rest = 1.0 - sum(share for _, share in extras)
+        self.draws = [max(1, round(share * len(main) / rest)) for _, share in extras]
+        self.ids = list(main.ids)
+
+    def __len__(self) -> int:
+        return len(self.main) + sum(self.draws)
+
+    def load(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        if i < len(self.main):
+            return self.main.load(i)
+        ds, slot = self._locate(i)
+        return ds.load(slot % len(ds))
+
+    def _locate(self, i: int) -> tuple[NeedleDataset, int]:
+        """The extra folder of index ``i`` (past the split's frames) and the slot within its draws."""
+        i -= len(self.main)
+        for ds, n in zip(self.extras, self.draws):
+            if i < n:
+                return ds, i
+            i -= n
+        raise IndexError(i)
+
+    def __getitem__(self, key: int) -> dict[str, Any]:
+        epoch, i = divmod(int(key), len(self))
+        if i < len(self.main):
+            return self.main[epoch * len(self.main) + i]
+        ds, slot = self._locate(i)
+        n = self.draws[self.extras.index(ds)]
+        return ds[epoch * n + slot]  # the draw number across epochs: cycles the folder, new seed each time
+
+
+def parse_mix(mix: Sequence[dict] | None) -> list[tuple[Path, float]]:
+    """``data.mix`` entries ``{root: DIR, share: S}`` as (folder, share); shares in (0, 1), summing below 1."""
+    out = []
+    for j, entry in enumerate(mix or []):
+        where = f"data.mix[{j}]"
+        if not isinstance(entry, dict) or set(entry) - {"root", "share"} or "root" not in entry:
+            raise ValueError(f"{where}={entry!r}: must be {{root: DIR, share: S}}")
+        share = entry.get("share", 0.25)
+        if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0 < share < 1:
+            raise ValueError(f"{where}.share={share!r}: must be a number between 0 and 1 (exclusive)")
+        out.append((Path(entry["root"]), float(share)))
+    if out and sum(s for _, s in out) >= 1:
+        raise ValueError(f"data.mix: shares sum to {sum(s for _, s in out):g}; they must sum below 1 "
+                         "(the rest is the training split)")
+    return out
+
+
+def refuse_evaluation_only(root: Path, key: str, info: DatasetInfo | None) -> None:
+    """A folder marked ``evaluation_only`` (e.g. an outlined reference) is never trained on."""
+    if info is not None and info.extra.get("evaluation_only"):
+        raise ValueError(f"{key}={root}: {root / 'dataset.json'} marks it evaluation_only; it may be a test_root, "
+                         "never training data")
+
+
 class NeedleDataModule(pl.LightningDataModule):
     """Validated dataset folder, sweep-grouped splits, augmentation and loaders.
 
     ``splits_file`` re-uses saved splits; otherwise they are made from the seed and written to
-    ``splits_out``. A separate ``test_root`` folder, when given, is the test split.
+    ``splits_out``. A separate ``test_root`` folder, when given, is the test split. ``mix`` adds
+    other folders to training only (:class:`MixedDataset`): real needle-free frames, a few labelled
+    frames of the user's own recording.
     """
 
     def __init__(
@@ -172,8 +240,10 @@ class NeedleDataModule(pl.LightningDataModule):
         check: bool = True,
         crop: str = "none",
         epoch_samples: int | None = None,
+        mix: Sequence[dict] | None = None,
     ):
         super().__init__()
+        self.mix = parse_mix(mix)
         if epoch_samples is not None and (isinstance(epoch_samples, bool) or not isinstance(epoch_samples, int)
                                           or epoch_samples < 1):
             raise ValueError(f"data.epoch_samples={epoch_samples!r}: must be null (every training frame each epoch) "
@@ -193,11 +263,17 @@ class NeedleDataModule(pl.LightningDataModule):
     def setup(self, stage: str | None = None) -> None:
         if self.splits is not None:
             return
-        for root in filter(None, (self.root, self.test_root)):
+        roots = [("data.root", self.root), ("data.test_root", self.test_root),
+                 *((f"data.mix[{j}].root", r) for j, (r, _) in enumerate(self.mix))]
+        for key, root in roots:
+            if root is None:
+                continue
             rep = check_dataset(root)
             if self.check:
                 rep.raise_if_failed()
-            if root == self.root:
+            if key != "data.test_root":
+                refuse_evaluation_only(root, key, rep.info)
+            if key == "data.root":
                 self.info = rep.info
         if self.splits_file:
             self.splits = load_splits(self.splits_file)
@@ -206,11 +282,17 @@ class NeedleDataModule(pl.LightningDataModule):
         if self.splits_out:
             save_splits(self.splits, self.splits_out, {"root": str(self.root), **self.split_args})
         aug = build_augmentation(self.augment_spec, seed=self.seed)
-        modes = {r: frame_modes(r) for r in filter(None, (self.root, self.test_root))}
+        modes = {r: frame_modes(r) for r in filter(None, (self.root, self.test_root, *(r for r, _ in self.mix)))}
         mk = lambda root, ids, a=None: NeedleDataset(root, ids, self.letterbox, a, self.normalisation, self.seed,
                                                      self.crop, modes[root])  # noqa: E731
+        train = mk(self.root, self.splits["train"], aug)
+        if self.mix:
+            empty = [f"data.mix[{j}].root={r}" for j, (r, _) in enumerate(self.mix) if not list_stems(r / IMAGE_DIR)]
+            if empty:
+                raise ValueError(f"{empty[0]}: holds no frames to mix into training")
+            train = MixedDataset(train, [(mk(r, sorted(list_stems(r / IMAGE_DIR)), aug), s) for r, s in self.mix])
         self.datasets = {
-            "train": mk(self.root, self.splits["train"], aug),
+            "train": train,
             "val": mk(self.root, self.splits["val"]),
         }
         if self.test_root is not None:

@@ -6,6 +6,7 @@ image_size: [256, 256]   # network input (rows, cols), aspect ratio kept, then p
 multiple: 32
 batch_size: 8
 epoch_samples: null      # training frames per epoch (null: all); an int draws the next N of a shuffled stream
+mix: []                  # more training folders, each a share of every epoch: [{root: DIR, share: 0.25}] (README "Real needles")
 num_workers: 0
 val_fraction: 0.2        # of sweeps, not frames (the paper's 8:2)
 test_fraction: 0.0

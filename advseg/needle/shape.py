@@ -1,0 +1,106 @@
+"""Is a predicted mask shaped like a needle? The gate for pseudo-labels in self-training.
+
+A mask passes when it is one thin straight part: one connected part (after noise), of a length and
+a mean width within limits, whose centre line stays close to its fitted line, at an insertion
+angle within range, and not parallel to the tissue layers around it (a model that marks a bright
+fascia produces a straight thin part too, lying along the layers beside it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from ..geometry import fit_line, orientation_diff_deg
+
+
+@dataclass
+class ShapeLimits:
+    """Limits of a needle-shaped mask, in mm and degrees (angles from the image's horizontal)."""
+
+    min_length_mm: float = 5.0
+    max_length_mm: float = 80.0
+    max_width_mm: float = 2.5  # mean width: area / length
+    max_bend_mm: float = 0.5  # RMS distance of the centre line from the fitted line
+    angle_range_deg: tuple[float, float] = (3.0, 70.0)  # insertion angle below the horizontal, either side
+    min_layer_angle_deg: float = 6.0  # the layers around it must differ by at least this much in orientation
+    layer_ring_mm: tuple[float, float] = (1.5, 6.0)  # the ring around the part where the layers are measured
+    min_layer_coherence: float = 0.3  # below it the ring has no dominant layer orientation
+    min_area_px: int = 8  # smaller parts are noise
+
+
+@dataclass
+class ShapeResult:
+    ok: bool
+    reasons: list[str] = field(default_factory=list)
+    length_mm: float = 0.0
+    width_mm: float = 0.0
+    bend_mm: float = 0.0
+    angle_deg: float = 0.0  # orientation in [0, 180) in mm, from +column towards +row
+    layer_angle_deg: float | None = None
+    layer_coherence: float = 0.0
+
+
+def _layer_orientation(image: np.ndarray, ring: np.ndarray, spacing: tuple[float, float]) -> tuple[float, float]:
+    """Dominant orientation (degrees in mm, [0, 180)) and coherence of the structures in ``ring``.
+
+    The structure tensor's main eigenvector is the dominant gradient direction; layers lie across it.
+    """
+    img = cv2.GaussianBlur(image.astype(np.float32), (0, 0), 1.5)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1) / spacing[0]
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0) / spacing[1]
+    w = ring.astype(np.float32)
+    jxx, jyy, jxy = float((gx * gx * w).sum()), float((gy * gy * w).sum()), float((gx * gy * w).sum())
+    tr = jxx + jyy
+    if tr <= 0:
+        return 0.0, 0.0
+    coherence = float(np.hypot(jxx - jyy, 2 * jxy) / tr)
+    grad_deg = 0.5 * np.degrees(np.arctan2(2 * jxy, jxx - jyy))
+    return float((grad_deg + 90.0) % 180.0), coherence
+
+
+def check_needle_shape(mask: np.ndarray, image: np.ndarray, spacing: tuple[float, float] = (1.0, 1.0),
+                       limits: ShapeLimits | None = None) -> ShapeResult:
+    """Check one predicted mask against :class:`ShapeLimits`; every failed rule is listed in ``reasons``."""
+    lim = limits or ShapeLimits()
+    sr, sc = float(spacing[0]), float(spacing[1])
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(np.ascontiguousarray(mask, np.uint8), connectivity=8)
+    parts = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= lim.min_area_px]
+    if len(parts) != 1:
+        return ShapeResult(False, [f"{len(parts)} parts (needs exactly one)"])
+    rows, cols = np.nonzero(labels == parts[0])
+    pts = np.column_stack([cols * sc, rows * sr])  # x, z in mm
+    c, d = fit_line(pts)
+    along = (pts - c) @ d
+    across = (pts - c) @ np.array([-d[1], d[0]])
+    length = float(along.max() - along.min()) + min(sr, sc)
+    width = len(pts) * sr * sc / length
+    # the centre line: the mean offset across the axis in bins one pixel long
+    bins = np.floor((along - along.min()) / min(sr, sc)).astype(int)
+    centre = np.bincount(bins, across) / np.maximum(np.bincount(bins), 1)
+    bend = float(np.sqrt(np.mean(centre[np.bincount(bins) > 0] ** 2)))
+    angle = float(np.degrees(np.arctan2(d[1], d[0])) % 180.0)
+    res = ShapeResult(True, [], length, width, bend, angle)
+    if not lim.min_length_mm <= length <= lim.max_length_mm:
+        res.reasons.append(f"length {length:.1f} mm outside [{lim.min_length_mm:g}, {lim.max_length_mm:g}]")
+    if width > lim.max_width_mm:
+        res.reasons.append(f"width {width:.2f} mm > {lim.max_width_mm:g}")
+    if bend > lim.max_bend_mm:
+        res.reasons.append(f"centre line {bend:.2f} mm off straight > {lim.max_bend_mm:g}")
+    below = min(angle, 180.0 - angle)  # angle below the horizontal, entering from either side
+    if not lim.angle_range_deg[0] <= below <= lim.angle_range_deg[1]:
+        res.reasons.append(f"angle {below:.1f} deg outside the insertion range {list(lim.angle_range_deg)}")
+    part = (labels == parts[0]).astype(np.uint8)
+    inner, outer = (cv2.dilate(part, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+                    for r in (max(1, round(mm / min(sr, sc))) for mm in lim.layer_ring_mm))
+    layer, coh = _layer_orientation(image, (outer > 0) & (inner == 0), spacing)
+    res.layer_coherence = coh
+    if coh >= lim.min_layer_coherence:
+        res.layer_angle_deg = layer
+        if orientation_diff_deg(angle, layer) < lim.min_layer_angle_deg:
+            res.reasons.append(f"parallel to the tissue layers around it ({orientation_diff_deg(angle, layer):.1f} "
+                               f"deg < {lim.min_layer_angle_deg:g})")
+    res.ok = not res.reasons
+    return res
