@@ -110,3 +110,8 @@ def to_plain(value: Any) -> Any:
     if isinstance(value, (DictConfig, ListConfig)):
         return OmegaConf.to_container(value, resolve=True)
     return value
+
+
+def mix_roots(data: dict) -> list[str]:
+    """The folders of a config's ``data.mix`` (a run's ``data`` section), as written."""
+    return [str(m["root"]) for m in (data.get("mix") or []) if isinstance(m, dict) and m.get("root")]

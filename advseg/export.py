@@ -44,7 +44,8 @@ def input_shape(pre: dict[str, Any]) -> tuple[int, int]:
 def _run_info(ckpt_path: Path) -> dict[str, Any]:
     """Training pixel spacing, data folder and commit, from the run folder when it is there."""
     run = ckpt_path.resolve().parent.parent
-    info: dict[str, Any] = {"pixel_spacing_mm": None, "commit": None, "training_data_root": None}
+    info: dict[str, Any] = {"pixel_spacing_mm": None, "commit": None, "training_data_root": None,
+                            "training_mix_roots": []}
     meta = run / "meta.json"
     if meta.is_file():
         m = json.loads(meta.read_text())
@@ -53,8 +54,12 @@ def _run_info(ckpt_path: Path) -> dict[str, Any]:
     if cfg.is_file():
         from omegaconf import OmegaConf
 
-        root = OmegaConf.load(cfg).get("data", {}).get("root")
+        from .config import mix_roots
+
+        data = OmegaConf.to_container(OmegaConf.load(cfg).get("data", {}) or {}, resolve=False)
+        root = data.get("root")
         info["training_data_root"] = str(Path(str(root)).resolve()) if root else None
+        info["training_mix_roots"] = [str(Path(r).resolve()) for r in mix_roots(data)]
         ds = Path(str(root)) / "dataset.json" if root else None
         if ds is not None and ds.is_file():
             info["pixel_spacing_mm"] = json.loads(ds.read_text()).get("pixel_spacing_mm")

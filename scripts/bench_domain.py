@@ -112,14 +112,14 @@ def run(cmd: list[str], log: Path) -> float:
     return time.time() - t0
 
 
-def score(ckpt: Path, data: Path, out: Path, adapt: str = "none") -> dict:
+def score(ckpt: Path, data: Path, out: Path, adapt: str = "none", extra: tuple[str, ...] = ()) -> dict:
     from advseg.config import compose_config
     from advseg.evaluation import evaluate
 
     if (out / "metrics.json").exists():
         return json.loads((out / "metrics.json").read_text())
     return evaluate(compose_config("eval", [f"ckpt_path={ckpt}", f"data.root={data}", f"paths.output_dir={out}",
-                                            "n_overlays=4", f"adapt={adapt}"]))
+                                            "n_overlays=4", f"adapt={adapt}", *extra]))
 
 
 def recipe_hash(run_dir: Path) -> str:

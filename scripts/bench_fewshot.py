@@ -31,9 +31,11 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 from bench_domain import METRICS, REAL, _ms, _sources_list, build_test_sets, recipe_hash, run, score  # noqa: E402
 
-# BCE beside Dice: on the faint real needle the checkpoint's logits are saturated (p ~ 1e-7), where
-# Dice's gradient p (1 - p) vanishes; with Dice alone 4 epochs did not fit even the k labelled frames.
-FINETUNE = ["phases.adversarial_epochs=0", "optim.supervised.lr=1.0e-4", "data.epoch_samples=256",
+# BCE beside Dice, at the quickstart's own phase-1 rate: on the faint real needle the checkpoint's
+# logits are saturated (p ~ 1e-7), where Dice's gradient p (1 - p) vanishes. With Dice alone, or at
+# 1e-4, a 4-epoch fine-tune did not fit even its own k labelled frames (IoU 0.000 on them); Dice + BCE
+# at 1e-3 fits the 10 frames alone in 60 steps (IoU 0.66). Chosen on that fit, never on test frames.
+FINETUNE = ["phases.adversarial_epochs=0", "optim.supervised.lr=1.0e-3", "data.epoch_samples=256",
             "checkpoint.select=supervised", "loss.terms.bce.weight=1.0"]
 
 
@@ -128,8 +130,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--k", type=int, nargs="+", default=[0, 3, 10])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--epochs", type=int, default=4, help="fine-tuning epochs of --epoch-samples frames")
-    ap.add_argument("--share", type=float, default=0.25, help="share of each epoch drawn from the k frames")
+    ap.add_argument("--epochs", type=int, default=6, help="fine-tuning epochs of --epoch-samples frames")
+    ap.add_argument("--share", type=float, default=0.5, help="share of each epoch drawn from the k frames")
     ap.add_argument("--hold-out", default="usgra_ccby")
     ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_domain")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
@@ -174,9 +176,11 @@ def main() -> None:
                                 *FINETUNE], work / f"k{k}-seed{seed}.log")
                 ckpt = run_dir / "checkpoints" / "last.ckpt"
             s = score(ckpt, test, (work / f"k{k}-seed{seed}") / "eval_last")
+            fit = score(ckpt, data, run_dir / "eval_labelled", extra=("allow_train_frames=true",))["iou"]["mean"] \
+                if k else None
             row = {"k": k, "seed": seed, "labelled": [fnum(f) for f in labelled], "ckpt": str(ckpt),
                    "train_wall_s": wall, "config_hash": recipe_hash(run_dir) if k else None,
-                   **{m: s[m]["mean"] for m in METRICS}, "n_frames": s["n_frames"],
+                   **{m: s[m]["mean"] for m in METRICS}, "n_frames": s["n_frames"], "labelled_iou": fit,
                    "false_needle_share": s["false_positive_frames"] / max(s["n_frames"], 1), **gate(ckpt, test)}
             results["rows"].append(row)
             print(json.dumps(row), flush=True)
@@ -212,8 +216,9 @@ def write_markdown(results: dict, out: Path) -> None:
         "surrounding layers); `on axis`: the share of those within 3 degrees and 2 mm of the reference's axis.",
         "",
     ]
-    header = ["k", "IoU", "recall", "precision", "axis", "tip error (mm)", "gate passed", "gate passed on axis"]
-    keys = ["iou", "recall", "precision", "axis_found", "tip_error_mm", "gate_passed", "gate_on_axis"]
+    header = ["k", "IoU", "recall", "precision", "axis", "tip error (mm)", "gate passed", "gate passed on axis",
+              "IoU on the k labelled frames"]
+    keys = ["iou", "recall", "precision", "axis_found", "tip_error_mm", "gate_passed", "gate_on_axis", "labelled_iou"]
     ks = sorted({r["k"] for r in results["rows"]})
     table = [[k] + [_ms([r.get(m) for r in results["rows"] if r["k"] == k]) for m in keys] for k in ks]
     lines += md_table(header, table)

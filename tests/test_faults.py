@@ -506,3 +506,22 @@ def test_an_output_folder_that_cannot_be_made_is_one_line(sim_dataset, tmp_path)
 
     ok = tmp_path / "new" / "deeper" / "out"  # one that can be made: tried, then undone for Hydra to make
     assert _cannot_create(ok) is None and not (tmp_path / "new").exists()
+
+
+def test_scoring_on_a_mixed_in_training_folder_is_refused(tmp_path):
+    """A data.mix folder was trained on in full: split=all on it is refused like data.root, another folder is not."""
+    import yaml
+
+    from advseg.evaluation.engine import refuse_training_frames, training_roots
+
+    run_dir, main, extra, other = (tmp_path / n for n in ("run", "main", "extra", "other"))
+    (run_dir / "checkpoints").mkdir(parents=True)
+    (run_dir / "config.yaml").write_text(yaml.safe_dump({"data": {"root": str(main), "mix": [{"root": str(extra),
+                                                                                               "share": 0.3}]}}))
+    ckpt = run_dir / "checkpoints" / "best.ckpt"
+    assert training_roots(ckpt) == [main.resolve(), extra.resolve()]
+    for root in (main, extra):
+        with pytest.raises(ValueError, match=f"data.root={root}: .* was trained on this folder"):
+            refuse_training_frames(ckpt, root, "all", False)
+        refuse_training_frames(ckpt, root, "all", True)
+    refuse_training_frames(ckpt, other, "all", False)

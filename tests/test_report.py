@@ -133,3 +133,33 @@ def test_domain_benchmark_renders_every_set_and_keeps_its_commentary(tmp_path):
     bench.write_markdown(results, tmp_path)
     assert (tmp_path / "domain.md").read_text().endswith(COMMENTARY + "\n\nOur reading.\n")
     assert json.loads((tmp_path / "domain.json").read_text())["commit"] == "c0ffee"
+
+
+def test_fewshot_benchmark_splits_by_time_and_labels_the_reference_axis(tmp_path):
+    """scripts/bench_fewshot.py: thirds in recording order, k labels spread over the first, each label the
+    reference mask's fitted ends; the md names the frame ranges and gives mean +- std per k."""
+    import importlib.util
+
+    import cv2
+    import numpy as np
+
+    spec = importlib.util.spec_from_file_location("bench_fewshot", ROOT / "scripts" / "bench_fewshot.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    ids = [f"f{i:03d}" for i in range(30)]
+    first, gap, last = bench.parts(ids)
+    assert (first[-1], gap[0], gap[-1], last[0]) == ("f009", "f010", "f019", "f020")
+    assert bench.spread(first, 3) == ["f000", "f004", "f009"] and bench.spread(first, 0) == []
+    mask = cv2.line(np.zeros((100, 200), np.uint8), (20, 80), (170, 30), 1, 5) > 0
+    x0, y0, x1, y1 = bench.reference_line(mask, (0.1, 0.1))
+    ends = sorted([(x0, y0), (x1, y1)])
+    assert np.allclose(ends, [(20, 80), (170, 30)], atol=3), ends
+    rows = [{"k": k, "seed": s, "labelled": [], "config_hash": None if k == 0 else "h", "train_wall_s": None,
+             "iou": 0.1 * k + 0.05 * s, "recall": 0.0, "precision": 0.0, "axis_found": 0.0, "tip_error_mm": None,
+             "gate_passed": 0.5, "gate_on_axis": None} for k in (0, 10) for s in (0, 1)]
+    bench.write_markdown({"commit": "c0ffee", "hardware": {"processor": "Test CPU", "cpu_flags": [], "cpu_threads": 2},
+                          "seeds": [0, 1], "epochs": 4, "share": 0.25, "finetune": ["x=1"], "rows": rows,
+                          "frames": {"first": [16, 154], "gap": [155, 293], "last": [294, 447]}}, tmp_path)
+    md = (tmp_path / "fewshot.md").read_text()
+    assert "frames 16-154" in md and "frames 294-447" in md and "2.3 s" in md
+    assert "| 10 | 1.025 +- 0.035 |" in md and "| 0 | 0.025 +- 0.035 |" in md

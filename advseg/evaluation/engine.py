@@ -14,7 +14,7 @@ import yaml
 from omegaconf import DictConfig
 
 from ..adaptation import adapt_mode, spread
-from ..config import to_dict
+from ..config import mix_roots, to_dict
 from ..data.check import check_dataset
 from ..data.format import (
     IMAGE_DIR,
@@ -39,30 +39,30 @@ def frame_spacing(record: dict, default: tuple[float, float]) -> tuple[float, fl
     return sp if all(math.isfinite(v) and v > 0 for v in sp) else default
 
 
-def training_root(model: str | Path) -> Path | None:
-    """The data folder the model was trained on: its run's ``config.yaml`` (checkpoint) or ``model.json`` (export)."""
+def training_roots(model: str | Path) -> list[Path]:
+    """The data folders the model was trained on (``data.root`` and every ``data.mix`` folder): its run's
+    ``config.yaml`` (checkpoint) or ``model.json`` (export)."""
     from ..inference import export_sidecar
 
     sidecar = export_sidecar(model)
     if sidecar is not None:
         try:
-            root = json.loads(sidecar.read_text()).get("training_data_root") if sidecar.is_file() else None
-        except (json.JSONDecodeError, AttributeError):
-            return None
-        return Path(root).resolve() if root else None
-    cfg = Path(str(model)).resolve().parent.parent / "config.yaml"
-    if not cfg.is_file():
-        return None
-    root = (yaml.safe_load(cfg.read_text()) or {}).get("data", {}).get("root")
-    return Path(str(root)).resolve() if root else None
+            info = json.loads(sidecar.read_text()) if sidecar.is_file() else {}
+            roots = [info.get("training_data_root"), *(info.get("training_mix_roots") or [])]
+        except (json.JSONDecodeError, AttributeError, TypeError):
+            return []
+    else:
+        cfg = Path(str(model)).resolve().parent.parent / "config.yaml"
+        data = ((yaml.safe_load(cfg.read_text()) or {}).get("data") or {}) if cfg.is_file() else {}
+        roots = [data.get("root"), *mix_roots(data)]
+    return [Path(str(r)).resolve() for r in roots if r]
 
 
 def refuse_training_frames(model: str | Path, root: Path, split: str, allowed: bool) -> None:
     """``split=all`` on the folder a model trained on would score its training frames: refused unless allowed."""
     if split != "all" or allowed:
         return
-    trained_on = training_root(model)
-    if trained_on is not None and trained_on == Path(root).resolve():
+    if Path(root).resolve() in training_roots(model):
         raise ValueError(f"data.root={root}: {model} was trained on this folder, so data.split=all would score its "
                          f"training frames; use data.split=test or val (the run's splits.json), a held-out folder, "
                          f"or allow_train_frames=true")
