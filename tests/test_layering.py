@@ -15,7 +15,7 @@ LAYERS = [
     {"data", "metrics", "models", "losses", "report", "adaptation"},
     {"sim", "needle"},
     {"inference", "training", "robot"},
-    {"evaluation", "explain", "tune", "export", "prediction"},
+    {"evaluation", "explain", "tune", "export", "prediction", "selftrain"},
     {"cli"},
 ]
 LAYER_OF = {name: i for i, names in enumerate(LAYERS) for name in names}

@@ -34,7 +34,8 @@ class ShapeLimits:
 @dataclass
 class ShapeResult:
     ok: bool
-    reasons: list[str] = field(default_factory=list)
+    reasons: list[str] = field(default_factory=list)  # one line per failed rule
+    failed: list[str] = field(default_factory=list)  # the failed rules' names: parts length width bend angle layers
     length_mm: float = 0.0
     width_mm: float = 0.0
     bend_mm: float = 0.0
@@ -69,7 +70,7 @@ def check_needle_shape(mask: np.ndarray, image: np.ndarray, spacing: tuple[float
     n, labels, stats, _ = cv2.connectedComponentsWithStats(np.ascontiguousarray(mask, np.uint8), connectivity=8)
     parts = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= lim.min_area_px]
     if len(parts) != 1:
-        return ShapeResult(False, [f"{len(parts)} parts (needs exactly one)"])
+        return ShapeResult(False, [f"{len(parts)} parts (needs exactly one)"], ["parts"])
     rows, cols = np.nonzero(labels == parts[0])
     pts = np.column_stack([cols * sc, rows * sr])  # x, z in mm
     c, d = fit_line(pts)
@@ -82,16 +83,21 @@ def check_needle_shape(mask: np.ndarray, image: np.ndarray, spacing: tuple[float
     centre = np.bincount(bins, across) / np.maximum(np.bincount(bins), 1)
     bend = float(np.sqrt(np.mean(centre[np.bincount(bins) > 0] ** 2)))
     angle = float(np.degrees(np.arctan2(d[1], d[0])) % 180.0)
-    res = ShapeResult(True, [], length, width, bend, angle)
+    res = ShapeResult(True, [], [], length, width, bend, angle)
+
+    def fail(rule: str, why: str) -> None:
+        res.failed.append(rule)
+        res.reasons.append(why)
+
     if not lim.min_length_mm <= length <= lim.max_length_mm:
-        res.reasons.append(f"length {length:.1f} mm outside [{lim.min_length_mm:g}, {lim.max_length_mm:g}]")
+        fail("length", f"length {length:.1f} mm outside [{lim.min_length_mm:g}, {lim.max_length_mm:g}]")
     if width > lim.max_width_mm:
-        res.reasons.append(f"width {width:.2f} mm > {lim.max_width_mm:g}")
+        fail("width", f"width {width:.2f} mm > {lim.max_width_mm:g}")
     if bend > lim.max_bend_mm:
-        res.reasons.append(f"centre line {bend:.2f} mm off straight > {lim.max_bend_mm:g}")
+        fail("bend", f"centre line {bend:.2f} mm off straight > {lim.max_bend_mm:g}")
     below = min(angle, 180.0 - angle)  # angle below the horizontal, entering from either side
     if not lim.angle_range_deg[0] <= below <= lim.angle_range_deg[1]:
-        res.reasons.append(f"angle {below:.1f} deg outside the insertion range {list(lim.angle_range_deg)}")
+        fail("angle", f"angle {below:.1f} deg outside the insertion range {list(lim.angle_range_deg)}")
     part = (labels == parts[0]).astype(np.uint8)
     inner, outer = (cv2.dilate(part, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
                     for r in (max(1, round(mm / min(sr, sc))) for mm in lim.layer_ring_mm))
@@ -100,7 +106,7 @@ def check_needle_shape(mask: np.ndarray, image: np.ndarray, spacing: tuple[float
     if coh >= lim.min_layer_coherence:
         res.layer_angle_deg = layer
         if orientation_diff_deg(angle, layer) < lim.min_layer_angle_deg:
-            res.reasons.append(f"parallel to the tissue layers around it ({orientation_diff_deg(angle, layer):.1f} "
-                               f"deg < {lim.min_layer_angle_deg:g})")
+            fail("layers", f"parallel to the tissue layers around it ({orientation_diff_deg(angle, layer):.1f} "
+                           f"deg < {lim.min_layer_angle_deg:g})")
     res.ok = not res.reasons
     return res
