@@ -525,3 +525,20 @@ def test_scoring_on_a_mixed_in_training_folder_is_refused(tmp_path):
             refuse_training_frames(ckpt, root, "all", False)
         refuse_training_frames(ckpt, root, "all", True)
     refuse_training_frames(ckpt, other, "all", False)
+
+
+def test_selftrain_bad_input_is_one_line_and_writes_nothing(tiny_run, sim_dataset, tmp_path):
+    """An evaluation-only frames folder, a missing spacing, a bad share: one line naming it, exit 2, no output."""
+    ref = tmp_path / "ref"
+    shutil.copytree(sim_dataset, ref)
+    info = json.loads((ref / "dataset.json").read_text())
+    (ref / "dataset.json").write_text(json.dumps({**info, "evaluation_only": True}))
+    plain = tmp_path / "plain"
+    shutil.copytree(sim_dataset / "images", plain)
+    ckpt = f"ckpt_path={tiny_run / 'checkpoints' / 'best.ckpt'}"
+    for args, needles in (([f"frames={ref}"], [f"frames={ref}", "evaluation_only"]),
+                          ([f"frames={plain}"], ["pixel_spacing_mm: needed", f"frames={plain}"]),
+                          ([f"frames={sim_dataset}", "share=2"], ["share=2"])):
+        out = tmp_path / "out"
+        assert_one_line(run("selftrain", ckpt, *args, f"paths.output_dir={out}"), *needles)
+        assert not out.exists() or not any(out.iterdir())
