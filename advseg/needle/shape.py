@@ -98,10 +98,15 @@ def check_needle_shape(mask: np.ndarray, image: np.ndarray, spacing: tuple[float
     below = min(angle, 180.0 - angle)  # angle below the horizontal, entering from either side
     if not lim.angle_range_deg[0] <= below <= lim.angle_range_deg[1]:
         fail("angle", f"angle {below:.1f} deg outside the insertion range {list(lim.angle_range_deg)}")
-    part = (labels == parts[0]).astype(np.uint8)
-    inner, outer = (cv2.dilate(part, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
-                    for r in (max(1, round(mm / min(sr, sc))) for mm in lim.layer_ring_mm))
-    layer, coh = _layer_orientation(image, (outer > 0) & (inner == 0), spacing)
+    # the ring: pixels 1.5-6 mm from the part (distance transform, in the finer pixel size), in a crop around it
+    step = min(sr, sc)
+    r_in, r_out = (mm / step for mm in lim.layer_ring_mm)
+    pad = int(np.ceil(r_out)) + 2
+    r0, r1 = max(rows.min() - pad, 0), min(rows.max() + pad + 1, mask.shape[0])
+    c0, c1 = max(cols.min() - pad, 0), min(cols.max() + pad + 1, mask.shape[1])
+    outside = (labels[r0:r1, c0:c1] != parts[0]).astype(np.uint8)
+    dist = cv2.distanceTransform(outside, cv2.DIST_L2, 5)
+    layer, coh = _layer_orientation(np.asarray(image)[r0:r1, c0:c1], (dist > r_in) & (dist <= r_out), spacing)
     res.layer_coherence = coh
     if coh >= lim.min_layer_coherence:
         res.layer_angle_deg = layer
