@@ -342,3 +342,90 @@ def test_domain_pipeline_stays_finite_over_many_seeds():
         aug.set_random_seed(k)
         out = aug(image=frames[k % 3], mask=np.zeros((64, 64), np.uint8))["image"]
         assert np.isfinite(out).all() and 0 <= out.min() and out.max() <= 1, k
+
+
+@pytest.mark.parametrize("fwhm", [(2.0, 3.0), (4.0, 8.0), (9.0, 5.0)])
+def test_psf_estimate_recovers_the_speckle_psf(fwhm):
+    """psf_fwhm_px of log-compressed speckle behind a known Gaussian PSF gives that PSF back (10 %)."""
+    from advseg.sim.speckle import gaussian_speckle, psf_fwhm_px
+
+    img = gaussian_speckle((400, 400), fwhm, np.random.default_rng(7), dynamic_range_db=55.0)
+    assert psf_fwhm_px(img) == pytest.approx(fwhm, rel=0.1)
+
+
+def _speckle_background(fwhm, seed=0, shape=(200, 200)) -> Background:
+    from advseg.sim.speckle import gaussian_speckle
+
+    img = gaussian_speckle(shape, fwhm, np.random.default_rng(seed))
+    return Background(img, None, "synthetic", f"s{fwhm[0]}.png", CropBox.whole(img.shape))
+
+
+def test_needle_psf_follows_the_background_speckle():
+    """needle_psf=speckle: the echo's PSF is the background's, scaled to the window; a coarser grain
+    spreads the same needle over more pixels; the mask is the same geometry either way."""
+    fine, coarse = _speckle_background((2.0, 3.0)), _speckle_background((6.0, 9.0))
+    cfg = _in_plane_cfg(needle_psf="speckle")
+    frames = [composite_frame(bg, cfg, np.random.default_rng(3), (100, 100)) for bg in (fine, coarse)]
+    for bg, fr in zip((fine, coarse), frames):
+        assert fr.record["needle_psf_fwhm_px"] == pytest.approx([v * 100 / 200 for v in bg.psf_fwhm_px])
+    assert frames[1].record["needle_psf_fwhm_px"][0] == pytest.approx(3 * frames[0].record["needle_psf_fwhm_px"][0],
+                                                                      rel=0.2)
+    np.testing.assert_array_equal(frames[0].mask, frames[1].mask)
+
+    def grain_along_shaft(bg, fr):  # autocorrelation width of what the needle added, along its centre line
+        from advseg.sim.speckle import _half_width
+
+        tissue = cv2.resize(bg.image, (100, 100), interpolation=cv2.INTER_AREA).astype(float)
+        d = fr.image.astype(float) - tissue
+        x = np.array([d[int(round(np.nonzero(fr.mask[:, c])[0].mean())), c] for c in range(100) if fr.mask[:, c].any()])
+        x -= x.mean()
+        ac = np.correlate(x, x, "full")[len(x) - 1:]
+        return 2 * _half_width(ac[: len(x) // 3] / ac[0])
+
+    flat = _in_plane_cfg(needle_psf="speckle", needle_angle_deg=10.0, needle_gain_db=6.0)
+    for seed in range(4):
+        f, c = (composite_frame(bg, flat, np.random.default_rng(seed), (100, 100)) for bg in (fine, coarse))
+        assert grain_along_shaft(coarse, c) > 1.8 * grain_along_shaft(fine, f)
+
+
+def test_shaft_gaps_silence_stretches_of_the_echo_not_the_mask():
+    from advseg.sim.composite import cut_gaps
+
+    mask = np.zeros((40, 200), bool)
+    mask[10:13, 20:180] = True
+    echo = np.zeros((40, 200))
+    echo[10:13, 20:180] = 1.0
+    echo[20:22, 20:180] = 0.5  # a reverberation copy below the shaft
+    out, gaps = cut_gaps(echo, mask, (0.1, 0.1), 1, 2.0, np.random.default_rng(0))
+    (g0, g1), = gaps
+    assert g1 - g0 == pytest.approx(2.0)
+    silent = np.nonzero(out[11] == 0)[0]
+    silent = silent[(silent >= 20) & (silent < 180)]
+    assert len(silent) == 20 and silent.max() - silent.min() == 19  # one 2 mm stretch of 0.1 mm pixels
+    assert (out[20, silent] == 0).all() and (out[20, 20:180] > 0).sum() == 140  # its reverberation too
+    assert cut_gaps(echo, mask, (0.1, 0.1), 0, 2.0, np.random.default_rng(0))[0] is echo
+
+
+@pytest.mark.parametrize("blend", ["envelope", "max", "screen"])
+def test_every_blend_keeps_untouched_tissue_and_the_mask(blend):
+    bg = _background()
+    base = composite_frame(bg, _in_plane_cfg(), np.random.default_rng(5), (128, 128))
+    fr = composite_frame(bg, _in_plane_cfg(blend=[blend]), np.random.default_rng(5), (128, 128))
+    np.testing.assert_array_equal(fr.mask, base.mask)
+    assert fr.record["blend"] == blend
+    tissue = cv2.resize(bg.image, (128, 128), interpolation=cv2.INTER_AREA)
+    far = ~cv2.dilate(base.mask.astype(np.uint8), np.ones((31, 31), np.uint8)).astype(bool)
+    far[int(np.nonzero(base.mask)[0].min()):] = False  # above the needle: no echo, no shadow
+    np.testing.assert_array_equal(fr.image[far], tissue[far])
+    assert (fr.image != tissue).sum() > 50
+    if blend == "envelope":
+        np.testing.assert_array_equal(fr.image, base.image)  # the default is the envelope sum, unchanged
+
+
+def test_bad_rendering_options_name_their_key():
+    from advseg.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"sim.background.blend=\['add'\]"):
+        SimConfig.from_dict({"background": {"blend": ["add"]}})
+    with pytest.raises(ConfigError, match="sim.background.needle_psf='fancy'"):
+        SimConfig.from_dict({"background": {"needle_psf": "fancy"}})

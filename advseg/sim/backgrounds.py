@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ import numpy as np
 from ..data.crop import CROP_MODES, CropBox, find_imaging_region
 from ..data.format import DatasetError, frame_folder, is_colour, read_png
 from .config import BackgroundConfig
+from .speckle import psf_fwhm_px
 
 LIBRARY = Path(__file__).resolve().parents[1] / "assets" / "backgrounds"
 SPLITS = ("train", "held_out", "all")
@@ -35,6 +37,11 @@ class Background:
     @property
     def key(self) -> str:
         return f"{self.source}/{self.name}"
+
+    @cached_property
+    def psf_fwhm_px(self) -> tuple[float, float]:
+        """Axial and lateral PSF width (px of ``image``) that matches this frame's speckle grain."""
+        return psf_fwhm_px(self.image)
 
 
 def library_sources() -> dict[str, dict]:

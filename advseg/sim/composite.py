@@ -21,6 +21,7 @@ from .backgrounds import Background
 from .config import SimConfig, draw
 from .render import Frame, Renderer
 from .scene import SceneNeedle, sample_imaging, sample_needle
+from .speckle import gaussian_blur
 
 NEEDLE_TEXTURE = 0.3  # relative complex fluctuation of the needle echo (steel surface, not a mirror)
 
@@ -70,6 +71,36 @@ def _place_parallel(nd: SceneNeedle, hard: np.ndarray, spacing: tuple[float, flo
                    max_length=float(max_len))
 
 
+def cut_gaps(coherent: np.ndarray, mask: np.ndarray, spacing: tuple[float, float], n: int, gap_mm,
+             rng: np.random.Generator) -> tuple[np.ndarray, list[tuple[float, float]]]:
+    """The echo with ``n`` stretches of the shaft (``gap_mm`` long each, along its axis) silenced.
+
+    Everything whose projection on the shaft's axis falls in a gap goes, its reverberation below too;
+    returns the echo and the gaps as (start, end) mm along the axis from the mask's first pixel.
+    """
+    rows, cols = np.nonzero(mask)
+    if n <= 0 or rows.size < 2:
+        return coherent, []
+    sz, sx = spacing
+    c, d = fit_line(np.column_stack([cols * sx, rows * sz]))
+    rr, cc = np.mgrid[: mask.shape[0], : mask.shape[1]]
+    t = (cc * sx - c[0]) * d[0] + (rr * sz - c[1]) * d[1]
+    t_mask = t[rows, cols]
+    lo, hi = float(t_mask.min()), float(t_mask.max())
+    out, gaps = coherent.copy(), []
+    for _ in range(n):
+        length = min(draw(rng, gap_mm), hi - lo)
+        start = float(rng.uniform(lo, hi - length))
+        out[(t >= start) & (t < start + length)] = 0
+        gaps.append((start - lo, start - lo + length))
+    return out, gaps
+
+
+def _grey(x: np.ndarray, dr: float) -> np.ndarray:
+    """Envelope to 8-bit grey by log compression over ``dr`` dB (unclipped)."""
+    return 255.0 * (1.0 + 20.0 * np.log10(x + 1e-12) / dr)
+
+
 def composite_frame(bg: Background, cfg: SimConfig, rng: np.random.Generator, shape: tuple[int, int]) -> Frame:
     """One composite frame of ``shape`` (rows, cols) on background ``bg``."""
     bc = cfg.background
@@ -111,10 +142,20 @@ def composite_frame(bg: Background, cfg: SimConfig, rng: np.random.Generator, sh
         pose = compose(translation(x=float(rng.uniform(lo, max(hi, lo)))), rot_z(draw(rng, fcfg.transverse.angle_deg)))
 
     coherent, shadow, mask, record = renderer.needle_layers(needle, pose, imaging)
+    gaps: list = []
+    if bc.shaft_gaps != 0:  # drawn only when enabled: the default keeps every frame's random stream
+        coherent, gaps = cut_gaps(coherent, mask, renderer.grid.spacing, int(round(draw(rng, bc.shaft_gaps))),
+                                  bc.gap_mm, rng)
     gain = 10.0 ** (draw(rng, bc.needle_gain_db) / 20.0)
     texture = 1.0 + NEEDLE_TEXTURE * (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) / np.sqrt(2)
-    echo = renderer.blur(gain * coherent * texture, imaging)
-    shadow = renderer.blur(shadow, imaging)
+    if bc.needle_psf == "speckle":  # the background's own grain, scaled from its field to this window
+        fr, fc = bg.psf_fwhm_px
+        psf = (fr * rows / h, fc * cols / w)
+        echo, shadow = gaussian_blur(gain * coherent * texture, psf), gaussian_blur(shadow, psf)
+        record.update(needle_psf_fwhm_px=[float(psf[0]), float(psf[1])])
+    else:
+        echo = renderer.blur(gain * coherent * texture, imaging)
+        shadow = renderer.blur(shadow, imaging)
     phase = np.exp(2j * np.pi * rng.uniform(size=shape))
 
     dr = draw(rng, bc.dynamic_range_db)
@@ -122,9 +163,16 @@ def composite_frame(bg: Background, cfg: SimConfig, rng: np.random.Generator, sh
     lit = tissue > 5
     ref = float(np.median(envelope[lit])) if lit.any() else float(np.median(envelope))
     touched = (np.abs(echo) > 1e-9) | (shadow < 1.0 - 1e-9)
-    combined = np.abs(envelope * shadow * phase + ref * echo)
-    grey = np.where(touched, 255.0 * (1.0 + 20.0 * np.log10(combined + 1e-12) / dr), tissue)
+    blend = bc.blend[0] if len(bc.blend) == 1 else str(rng.choice(bc.blend))
+    if blend == "envelope":  # coherent sum with the tissue's echo, then log compression
+        grey = _grey(np.abs(envelope * shadow * phase + ref * echo), dr)
+    else:  # the shadowed tissue and the needle compressed apart, then combined in grey levels
+        t_g = np.clip(_grey(envelope * shadow, dr), 0, 255)
+        n_g = np.clip(_grey(ref * np.abs(echo), dr), 0, 255)
+        grey = np.maximum(t_g, n_g) if blend == "max" else 255.0 - (255.0 - t_g) * (255.0 - n_g) / 255.0
+    grey = np.where(touched, grey, tissue)
     image = np.clip(np.rint(grey), 0, 255).astype(np.uint8)
+    record.update(blend=blend, shaft_gaps=len(gaps))
 
     sz, sx = renderer.grid.spacing
     record.update(kind="composite", background=bg.key, pixel_spacing_row_mm=float(sz), pixel_spacing_col_mm=float(sx),

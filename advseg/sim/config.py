@@ -173,6 +173,10 @@ class TransverseSweepConfig:
     range_mm: Range = field(default_factory=lambda: [20.0, 40.0])
 
 
+NEEDLE_PSFS = ("simulator", "speckle")
+BLENDS = ("envelope", "max", "screen")
+
+
 @dataclass
 class BackgroundConfig:
     """Composite scenes: a real needle-free frame as the tissue, the simulated needle added to it.
@@ -200,6 +204,18 @@ class BackgroundConfig:
     # of the needle frames not already out of plane: the probe turned across the needle (transverse.angle_deg),
     # the short line of its cross-section on real tissue (what the robot's transverse search sees)
     transverse_fraction: float = 0.0
+    # How the needle looks on the tissue (defaults: the simulator's PSF, no gaps, envelope sum).
+    needle_psf: str = "simulator"  # simulator | speckle: blurred with the background's own speckle-sized PSF
+    shaft_gaps: Range = 0  # gaps in the shaft's echo per frame (e.g. [0, 3]); the mask keeps the whole shaft
+    gap_mm: Range = field(default_factory=lambda: [1.0, 4.0])  # length of each gap along the shaft
+    blend: list[str] = field(default_factory=lambda: ["envelope"])  # drawn per frame: envelope | max | screen
+
+    def __post_init__(self):
+        if self.needle_psf not in NEEDLE_PSFS:
+            raise ConfigError(f"sim.background.needle_psf={self.needle_psf!r}: must be one of {list(NEEDLE_PSFS)}")
+        bad = [b for b in self.blend if b not in BLENDS]
+        if bad or not self.blend:
+            raise ConfigError(f"sim.background.blend={list(self.blend)!r}: must be a non-empty list of {list(BLENDS)}")
 
 
 @config_node("sim")
