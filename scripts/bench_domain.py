@@ -2,6 +2,7 @@
 
 Recipes:
   quickstart     the quickstart experiment as it is (both phases, its own data and epochs)
+  quickstart+real  the same with composites rendered like the real recording (speckle-sized PSF, gaps, 3 blends)
   sim            pure simulation, the paper's augmentation            } the older, cheaper budget:
   composite      half the sweeps composites on real backgrounds       } supervised phase only,
   composite+dr   composites + augment=domain                          } --epochs on --sweeps x --frames
@@ -36,8 +37,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 BUDGET = "budget"  # recipes trained at the --epochs/--sweeps/--frames budget, supervised phase only
+REALISTIC = ["sim.background.needle_psf=speckle", "sim.background.shaft_gaps=[0,3]",
+             "sim.background.blend=[envelope,max,screen]"]
 RECIPES = {
     "quickstart": ["experiment=quickstart"],
+    # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
+    "quickstart+real": ["experiment=quickstart", *REALISTIC,
+                        "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
     "sim": ["data.simulate.composite_fraction=0.0", "augment=paper"],
     "composite": ["data.simulate.composite_fraction=0.5", "augment=paper"],
     "composite+dr": ["data.simulate.composite_fraction=0.5", "augment=domain"],
@@ -186,7 +192,7 @@ def main() -> None:
                          f"paths.output_dir={pt_dir}", "overwrite=true"], work / f"pretrain-seed{seed}.log")
                 extra = [f"generator.init={pt_dir / 'pretrain.ckpt'}"]
             wall = None
-            budget = [] if recipe == "quickstart" else [
+            budget = [] if recipe.startswith("quickstart") else [
                 "experiment=quickstart", "loss=dice_cl", f"phases.supervised_epochs={args.epochs}",
                 "phases.adversarial_epochs=0", f"data.simulate.n_sweeps={args.sweeps}",
                 f"data.simulate.frames_per_sweep={args.frames}", f"data.simulate.image_size=[{args.size},{args.size}]",
