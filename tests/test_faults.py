@@ -542,3 +542,15 @@ def test_selftrain_bad_input_is_one_line_and_writes_nothing(tiny_run, sim_datase
         out = tmp_path / "out"
         assert_one_line(run("selftrain", ckpt, *args, f"paths.output_dir={out}"), *needles)
         assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("bad, needle", [
+    ("scheduler=cosine scheduler.supervised._target_=torch.optim.lr_scheduler.NoSuch", "scheduler.supervised._target_="),
+    ("scheduler=cosine +scheduler.supervised.step_sizee=3", "unexpected keyword argument 'step_sizee'"),
+    ("optim.discriminator._target_=torch.nn.Linear", "optim.discriminator._target_=torch.nn.Linear"),
+])
+def test_a_bad_optimiser_or_scheduler_is_refused_before_the_run_folder_is_written(sim_dataset, tmp_path, bad, needle):
+    out = tmp_path / "run"
+    proc = run("train", *tiny_train_overrides(out, sim_dataset), "debug=fast", "logger=none", *bad.split())
+    assert_one_line(proc, needle)
+    assert not out.exists()

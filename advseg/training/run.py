@@ -259,6 +259,7 @@ def train(cfg: DictConfig, overrides: list[str] | None = None, extra_callbacks: 
     native = dm.datasets["train"].load(0)[0].shape if len(dm.datasets["train"]) else (256, 256)
     input_shape = dm.letterbox.params(native).padded_shape
     module = build_module(cfg, input_shape)
+    module.configure_optimizers()  # a bad optimiser or scheduler is refused here, before the run folder is written
     if cfg.get("init_ckpt"):
         load_generator_weights(module, cfg.init_ckpt)
     trainer = build_trainer(cfg, module, out, extra_callbacks)
