@@ -14,7 +14,8 @@ from typing import Any, Callable, Sequence, TypeVar
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"  # package data: also in a non-editable install
+SUITE_DIR = CONFIG_DIR / "suites"  # ablation suites (experiments/<suite>.yaml link here)
 T = TypeVar("T")
 
 

@@ -1,6 +1,6 @@
 """Quickstart demo: python scripts/demo.py paths.output_dir=outputs/quickstart [training overrides]"""
 
-from advseg.cli.entry import main
+from advseg.cli.console import run
 
 if __name__ == "__main__":
-    main("demo", "advseg.cli.demo:demo")
+    run("demo")

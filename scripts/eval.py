@@ -1,6 +1,6 @@
 """Evaluate a checkpoint or predicted masks: python scripts/eval.py ckpt_path=... data.root=DIR"""
 
-from advseg.cli.entry import main
+from advseg.cli.console import run
 
 if __name__ == "__main__":
-    main("eval", "advseg.evaluation:evaluate")
+    run("eval")

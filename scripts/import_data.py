@@ -1,6 +1,6 @@
 """Import DICOM / video / PNG recordings and annotations: python scripts/import_data.py src=PATH format=dicom out=DIR"""
 
-from advseg.cli.entry import main
+from advseg.cli.console import run
 
 if __name__ == "__main__":
-    main("import_data", "advseg.cli.import_data:import_data")
+    run("import_data")

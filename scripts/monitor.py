@@ -1,6 +1,6 @@
 """Run the misalignment monitor over a sweep: python scripts/monitor.py [source=folder folder=DIR]"""
 
-from advseg.cli.entry import main
+from advseg.cli.console import run
 
 if __name__ == "__main__":
-    main("monitor", "advseg.cli.monitor:run_monitor")
+    run("monitor")

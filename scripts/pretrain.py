@@ -1,6 +1,6 @@
 """Masked-image pretraining of the generator on unlabelled frames: python scripts/pretrain.py data.root=DIR"""
 
-from advseg.cli.entry import main
+from advseg.cli.console import run
 
 if __name__ == "__main__":
-    main("pretrain", "advseg.training.pretrain:pretrain")
+    run("pretrain")

@@ -1,6 +1,6 @@
 """Tables from run folders: python scripts/report.py runs=DIR [baseline=NAME]"""
 
-from advseg.cli.entry import main
+from advseg.cli.console import run
 
 if __name__ == "__main__":
-    main("report", "advseg.cli.ablate:report")
+    run("report")

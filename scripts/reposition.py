@@ -1,6 +1,6 @@
 """Table II on simulated trajectories: python scripts/reposition.py [noise.*=...] [ckpt_path=CKPT]"""
 
-from advseg.cli.entry import main
+from advseg.cli.console import run
 
 if __name__ == "__main__":
-    main("reposition", "advseg.cli.reposition:run_reposition")
+    run("reposition")

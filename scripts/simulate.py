@@ -1,6 +1,6 @@
 """Simulate a B-mode needle dataset: python scripts/simulate.py out=DIR n_sweeps=N ..."""
 
-from advseg.cli.entry import main
+from advseg.cli.console import run
 
 if __name__ == "__main__":
-    main("simulate", "advseg.cli.simulate:simulate")
+    run("simulate")

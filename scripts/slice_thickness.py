@@ -1,6 +1,6 @@
 """Slice-thickness study (paper Fig. 4f): python scripts/slice_thickness.py [beam_width_mm=[1.2,2.5]] paths.output_dir=DIR"""
 
-from advseg.cli.entry import main
+from advseg.cli.console import run
 
 if __name__ == "__main__":
-    main("slice_thickness", "advseg.cli.slice_thickness:run_slice_thickness")
+    run("slice_thickness")

@@ -1,6 +1,6 @@
 """Train AdvSeg-Net (both phases): python scripts/train.py experiment=quickstart key=value ..."""
 
-from advseg.cli.entry import main
+from advseg.cli.console import run
 
 if __name__ == "__main__":
-    main("train", "advseg.training.run:train")
+    run("train")

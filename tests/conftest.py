@@ -24,9 +24,10 @@ def compose_cfg(config_name: str, overrides: list[str]):
     from hydra import compose, initialize_config_dir
 
     from advseg.cli.entry import register_schemas
+    from advseg.config import CONFIG_DIR
 
     register_schemas()
-    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         return compose(config_name, overrides=overrides)
 
 

@@ -124,7 +124,9 @@ def test_unpadded_input_is_refused_for_unetplusplus(sim_dataset, tmp_path):
                                     "unet_dice_cl", "attention_unet_dice_cl", "unetplusplus_dice_cl",
                                     "deeplabv3plus_dice_cl", "advsegnet1", "advsegnet2"])
 def test_experiment_presets_compose(preset, tmp_path):
-    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
+    from advseg.config import CONFIG_DIR
+
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("train", overrides=[f"experiment={preset}", f"paths.output_dir={tmp_path}"])
     assert cfg.run_name
     weights = {k: v.weight for k, v in cfg.loss.terms.items()}

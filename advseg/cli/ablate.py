@@ -17,17 +17,16 @@ from pathlib import Path
 import yaml
 from omegaconf import DictConfig
 
-from ..config import compose_config, strip_overrides, to_dict
+from ..config import SUITE_DIR, compose_config, strip_overrides, to_dict
 from ..jsonio import write_json
 from ..report.table import write_report
 
-ROOT = Path(__file__).resolve().parents[2]
 ABLATE_KEYS = ("suite", "report_dir", "task_name", "paths.output_dir", "only", "launcher", "report_only")
 
 
 def load_suite(name: str) -> dict:
     """The suite file, checked: every problem is listed in one message naming the file and the row."""
-    path = Path(name) if Path(name).suffix in (".yaml", ".yml") else ROOT / "experiments" / f"{name}.yaml"
+    path = Path(name) if Path(name).suffix in (".yaml", ".yml") else SUITE_DIR / f"{name}.yaml"
     if not path.exists():
         raise FileNotFoundError(f"suite '{name}': no file {path}")
     try:

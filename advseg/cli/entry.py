@@ -1,6 +1,6 @@
 """The one entry point of every verb: compose (bad overrides: one line, exit 2), run, report errors.
 
-``scripts/<verb>.py`` is two lines: ``from advseg.cli.entry import main; main("<config>", "<module:function>")``.
+``scripts/<verb>.py`` and the ``advseg-<verb>`` console scripts call :func:`advseg.cli.console.run` (the verb table).
 """
 
 from __future__ import annotations
