@@ -554,3 +554,11 @@ def test_a_bad_optimiser_or_scheduler_is_refused_before_the_run_folder_is_writte
     proc = run("train", *tiny_train_overrides(out, sim_dataset), "debug=fast", "logger=none", *bad.split())
     assert_one_line(proc, needle)
     assert not out.exists()
+
+
+def test_tune_refuses_a_bad_training_override_before_the_study_exists(tmp_path):
+    """Every trial would fail on it: one line naming it, exit 2, no study.journal, no trials."""
+    out = tmp_path / "study"
+    proc = run("tune", "hparams_search=paper", "phases.supervised_epochs=-2", f"paths.output_dir={out}")
+    assert_one_line(proc, "phases.supervised_epochs=-2")
+    assert not (out / "study.journal").exists() and not (out / "trials").exists()

@@ -7,6 +7,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from ..config import check_number, compose_config, strip_overrides, to_dict
+from ..training.validate import validate_train_config
 from ..tune.study import (
     make_pruner,
     make_sampler,
@@ -42,6 +43,8 @@ def tune(cfg: DictConfig, task_overrides: list[str] | None = None) -> dict:
     check_number("timeout_s", cfg.get("timeout_s"), low=0.0, low_open=True, optional=True)
     check_number("n_workers", cfg.get("n_workers", 1), low=1, integer=True)
     out = Path(cfg.paths.output_dir)
+    # Every trial starts from these overrides: a bad one is refused before the study is created.
+    validate_train_config(compose_config("train", train_overrides(task_overrides) + [f"paths.output_dir={out}"]))
     out.mkdir(parents=True, exist_ok=True)
     hs = to_dict(cfg.hparams_search)
     space = parse_space(hs["params"])
