@@ -25,9 +25,15 @@ def test_every_verb_has_its_config_script_and_console_entry():
 
 @pytest.mark.slow  # about a minute: pip builds and installs the package
 def test_a_non_editable_install_runs_its_console_scripts_from_another_folder(tmp_path):
-    site = tmp_path / "site"
+    import shutil
+
+    # Built from a copy of the sources: pip's in-tree build would write build/ into the repository.
+    src, site = tmp_path / "src", tmp_path / "site"
+    top = {".git", ".venv", "outputs", "data", "build", "benchmarks", "experiments", "notebooks", "tests"}
+    shutil.copytree(ROOT, src, symlinks=True, ignore=lambda d, names: [
+        n for n in names if (Path(d) == ROOT and n in top) or n.endswith((".egg-info", ".data", ".onnx"))])
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--target",
-                    str(site), str(ROOT)], check=True, capture_output=True, timeout=600)
+                    str(site), str(src)], check=True, capture_output=True, timeout=600)
     env = {**os.environ, "PYTHONPATH": str(site), "NO_ALBUMENTATIONS_UPDATE": "1"}
     where = subprocess.run([sys.executable, "-c", "import advseg.config as c; print(c.CONFIG_DIR)"], cwd=tmp_path,
                            env=env, capture_output=True, text=True, check=True).stdout.strip()
