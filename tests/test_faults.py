@@ -370,9 +370,12 @@ def test_a_threshold_that_is_not_a_probability_is_one_line(tiny_run, sim_dataset
             Segmenter.from_checkpoint(tiny_run / "checkpoints" / "best.ckpt", threshold=value)
 
 def test_a_study_whose_trials_all_failed_exits_non_zero(sim_dataset, tmp_path):
+    """A trial that fails while it runs (its data folder is missing; the config itself is valid)."""
     proc = run("tune", "hparams_search=paper", "n_trials=1", f"paths.output_dir={tmp_path / 't'}",
-               *tiny_train_overrides(tmp_path / "unused", sim_dataset)[1:], "debug=fast", "phases.supervised_epochs=-1")
-    assert proc.returncode == 2 and "all 1 trials failed" in proc.stderr, proc.stderr[-2000:]
+               *tiny_train_overrides(tmp_path / "unused", sim_dataset)[1:], "debug=fast",
+               f"data.root={tmp_path / 'missing'}")
+    assert proc.returncode == 2 and "all 1 trials failed" in proc.stderr and "no such folder" in proc.stderr, \
+        proc.stderr[-2000:]
 
 
 def test_dataset_errors_name_the_file():
