@@ -20,6 +20,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from .config import ConfigError, to_dict
+from .data.datamodule import refuse_evaluation_only
 from .data.format import INFO_FILE, ImportedFrame, frame_folder, parse_info, read_png, write_dataset
 from .inference import Segmenter
 from .jsonio import write_json
@@ -35,9 +36,7 @@ def frames_and_spacing(frames: Path, given: Any) -> tuple[list[Path], tuple[floa
     if not frames.is_dir():
         raise FileNotFoundError(f"frames={frames}: no such folder")
     info = parse_info(frames / INFO_FILE) if (frames / INFO_FILE).is_file() else None
-    if info is not None and info.extra.get("evaluation_only"):
-        raise ValueError(f"frames={frames}: {frames / INFO_FILE} marks it evaluation_only; it is never trained on, "
-                         "not even through pseudo-labels")
+    refuse_evaluation_only(frames, "frames", info)  # not even through pseudo-labels
     files = frame_folder(frames)[1]
     if not files:
         raise ValueError(f"frames={frames}: holds no PNG frames")

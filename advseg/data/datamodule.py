@@ -166,15 +166,15 @@ class MixedDataset(Dataset):
     def load(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         if i < len(self.main):
             return self.main.load(i)
-        ds, slot = self._locate(i)
+        ds, slot, _ = self._locate(i)
         return ds.load(slot % len(ds))
 
-    def _locate(self, i: int) -> tuple[NeedleDataset, int]:
-        """The extra folder of index ``i`` (past the split's frames) and the slot within its draws."""
+    def _locate(self, i: int) -> tuple[NeedleDataset, int, int]:
+        """The extra folder of index ``i`` (past the split's frames), the slot within its draws, and its draws."""
         i -= len(self.main)
         for ds, n in zip(self.extras, self.draws):
             if i < n:
-                return ds, i
+                return ds, i, n
             i -= n
         raise IndexError(i)
 
@@ -182,8 +182,7 @@ class MixedDataset(Dataset):
         epoch, i = divmod(int(key), len(self))
         if i < len(self.main):
             return self.main[epoch * len(self.main) + i]
-        ds, slot = self._locate(i)
-        n = self.draws[self.extras.index(ds)]
+        ds, slot, n = self._locate(i)
         return ds[epoch * n + slot]  # the draw number across epochs: cycles the folder, new seed each time
 
 
