@@ -9,8 +9,9 @@ the type of every override against them.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
-from typing import Any, Callable, Sequence, TypeVar
+from typing import Any, Callable, Mapping, Sequence, TypeVar
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
@@ -44,15 +45,32 @@ def to_dict(cfg: DictConfig | ListConfig | dict | None) -> dict[str, Any]:
     return dict(cfg)
 
 
-def compose_config(name: str, overrides: list[str]) -> DictConfig:
-    """Compose a config with Hydra's compose API, inside a running Hydra app or outside one."""
+def compose_config(name: str, overrides: list[str], values: Mapping[str, Any] | None = None) -> DictConfig:
+    """Compose a config with Hydra's compose API, inside a running Hydra app or outside one.
+
+    ``overrides`` are command-line text (a user's or a suite's); ``values`` are dotted keys set
+    afterwards as Python values, so a path with ``,``, ``=``, ``]`` or a quote needs no escaping.
+    """
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     if GlobalHydra.instance().is_initialized():
-        return compose(name, overrides=overrides)
-    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        return compose(name, overrides=overrides)
+        cfg = compose(name, overrides=overrides)
+    else:
+        with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+            cfg = compose(name, overrides=overrides)
+    for key, value in (values or {}).items():
+        OmegaConf.update(cfg, key, str(value) if isinstance(value, Path) else value, force_add=True)
+    return cfg
+
+
+def as_override(key: str, value) -> str:
+    """``key=value`` as Hydra reads it back (quoted when the value holds more than a plain word or path)."""
+    text = str(value)
+    if re.fullmatch(r"[\w./:+-]*", text):
+        return f"{key}={text}"
+    # Hydra's quoted values: backslashes are doubled only before a quote or at the end
+    return f"{key}='" + re.sub(r"(\\*)('|$)", lambda m: 2 * m[1] + ("\\'" if m[2] else ""), text) + "'"
 
 
 def strip_overrides(task_overrides: Sequence[str], own_keys: Sequence[str]) -> list[str]:

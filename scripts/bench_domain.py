@@ -61,7 +61,6 @@ def build_test_sets(work: Path, train_sources: list[str], held: str, size: int, 
     """(a) simulation, (b) composites on the held-out source, (c) real needle-free frames (empty masks),
     (d) the real recording with its reference outlines."""
     from advseg.data.importers.outlined import import_outlined
-
     from advseg.sim import SimConfig, simulate_spec
     from advseg.sim.backgrounds import LIBRARY, library_sources
 
@@ -118,14 +117,13 @@ def run(cmd: list[str], log: Path) -> float:
     return time.time() - t0
 
 
-def score(ckpt: Path, data: Path, out: Path, adapt: str = "none", extra: tuple[str, ...] = ()) -> dict:
-    from advseg.config import compose_config
-    from advseg.evaluation import evaluate
+def score(ckpt: Path, data: Path, out: Path, adapt: str = "none", **options) -> dict:
+    """``metrics.json`` of ``ckpt`` on ``data`` (reused when ``out`` has one); ``options``: more EvalRequest fields."""
+    from advseg.evaluation import EvalRequest, evaluate
 
     if (out / "metrics.json").exists():
         return json.loads((out / "metrics.json").read_text())
-    return evaluate(compose_config("eval", [f"ckpt_path={ckpt}", f"data.root={data}", f"paths.output_dir={out}",
-                                            "n_overlays=4", f"adapt={adapt}", *extra]))
+    return evaluate(EvalRequest(data, out, ckpt_path=ckpt, n_overlays=4, adapt=adapt, **options))
 
 
 def recipe_hash(run_dir: Path) -> str:

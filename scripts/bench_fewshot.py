@@ -29,7 +29,16 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from bench_domain import METRICS, REAL, _ms, _sources_list, build_test_sets, recipe_hash, run, score  # noqa: E402
+from bench_domain import (  # noqa: E402
+    METRICS,
+    REAL,
+    _ms,
+    _sources_list,
+    build_test_sets,
+    recipe_hash,
+    run,
+    score,
+)
 
 # BCE beside Dice, at the quickstart's own phase-1 rate: on the faint real needle the checkpoint's
 # logits are saturated (p ~ 1e-7), where Dice's gradient p (1 - p) vanishes. With Dice alone, or at
@@ -176,7 +185,7 @@ def main() -> None:
                                 *FINETUNE], work / f"k{k}-seed{seed}.log")
                 ckpt = run_dir / "checkpoints" / "last.ckpt"
             s = score(ckpt, test, (work / f"k{k}-seed{seed}") / "eval_last")
-            fit = score(ckpt, data, run_dir / "eval_labelled", extra=("allow_train_frames=true",))["iou"]["mean"] \
+            fit = score(ckpt, data, run_dir / "eval_labelled", allow_train_frames=True)["iou"]["mean"] \
                 if k else None
             row = {"k": k, "seed": seed, "labelled": [fnum(f) for f in labelled], "ckpt": str(ckpt),
                    "train_wall_s": wall, "config_hash": recipe_hash(run_dir) if k else None,

@@ -23,8 +23,8 @@ def sim_dataset(tmp_path_factory):
 def compose_cfg(config_name: str, overrides: list[str]):
     from hydra import compose, initialize_config_dir
 
-    from advseg.cli.entry import register_schemas
     from advseg.config import CONFIG_DIR
+    from advseg.jobs.schemas import register_schemas
 
     register_schemas()
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):

@@ -406,6 +406,23 @@ def test_shaft_gaps_silence_stretches_of_the_echo_not_the_mask():
     assert cut_gaps(echo, mask, (0.1, 0.1), 0, 2.0, np.random.default_rng(0))[0] is echo
 
 
+def test_a_gap_longer_than_the_shaft_silences_all_of_it():
+    from advseg.sim.composite import cut_gaps
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):  # oblique shafts whose axis extent rounds: hi - (hi - lo) < lo for some
+        mask = np.zeros((64, 64), bool)
+        r0, c0 = rng.integers(5, 20, 2)
+        angle, length = rng.uniform(0.2, 1.2), rng.uniform(10, 40)
+        t = np.linspace(0, length, 200)
+        r, c = (r0 + t * np.sin(angle)).astype(int), (c0 + t * np.cos(angle)).astype(int)
+        keep = (r < 64) & (c < 64)
+        mask[r[keep], c[keep]] = True
+        out, gaps = cut_gaps(mask.astype(float), mask, (0.13, 0.17), 2, (100.0, 100.0), rng)
+        assert len(gaps) == 2 and gaps[0][0] == pytest.approx(0.0, abs=1e-9)
+        assert out[mask].max() == 0.0
+
+
 @pytest.mark.parametrize("blend", ["envelope", "max", "screen"])
 def test_every_blend_keeps_untouched_tissue_and_the_mask(blend):
     bg = _background()

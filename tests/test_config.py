@@ -70,3 +70,23 @@ def test_adamw_onecycle_and_csv_logger_train(sim_dataset, tmp_path):
     assert ckpt["lr_schedulers"][0]["total_steps"] == 1  # one batch x one epoch of phase 1
     text = (out / "csv" / "metrics.csv").read_text()
     assert "val/iou" in text.splitlines()[0]
+
+
+AWKWARD = ["U-Net Dice", "u net: dice's", "x,y=z]", "back\\slash", "ends\\", "q\\'x", "plain/path-1.2", "a b'',c"]
+
+
+@pytest.mark.parametrize("text", AWKWARD)
+def test_values_set_after_composition_need_no_escaping(text, tmp_path):
+    from advseg.config import compose_config
+
+    path = tmp_path / f"run {text}"
+    cfg = compose_config("train", ["experiment=quickstart"], {"run_name": text, "paths.output_dir": path})
+    assert cfg.run_name == text and cfg.paths.output_dir == str(path)
+    assert cfg.generator.encoder == compose_config("train", ["experiment=quickstart"]).generator.encoder
+
+
+@pytest.mark.parametrize("text", AWKWARD)
+def test_a_recorded_override_reads_back_as_its_value(text):
+    from advseg.config import as_override, compose_config
+
+    assert compose_config("train", [as_override("run_name", text)]).run_name == text

@@ -81,7 +81,7 @@ def test_ablation_suite_scores_phase_two_skips_by_run_key_and_reruns_a_changed_r
 
 
 def test_table1_suites_have_a_control_for_every_adversarial_row():
-    from advseg.cli.ablate import load_suite
+    from advseg.jobs.suite import load_suite
 
     for name in ("table1", "table1_quick"):
         suite = load_suite(name)

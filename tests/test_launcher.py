@@ -14,14 +14,14 @@ import yaml
 from conftest import compose_cfg, tiny_suite, tiny_train_overrides
 
 from advseg.cli.ablate import ablate
-from advseg.cli.launcher import (
+from advseg.cli.tune import tune
+from advseg.jobs.launcher import (
     JOB_FILE,
     LAUNCH_FILE,
     JobsFailed,
     LauncherConfig,
     is_alive,
 )
-from advseg.cli.tune import tune
 
 
 def _suite(tmp_path: Path, sim_dataset: Path) -> Path:

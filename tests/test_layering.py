@@ -16,6 +16,7 @@ LAYERS = [
     {"sim", "needle"},
     {"inference", "training", "robot"},
     {"evaluation", "explain", "tune", "export", "prediction", "selftrain"},
+    {"jobs"},
     {"cli"},
 ]
 LAYER_OF = {name: i for i, names in enumerate(LAYERS) for name in names}

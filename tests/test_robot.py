@@ -137,7 +137,7 @@ def test_the_short_line_is_told_from_layers_and_located_to_a_sub_pixel():
 def test_short_line_agreement_counts_found_crossings_and_their_distance():
     from types import SimpleNamespace
 
-    from advseg.cli.reposition import short_line_agreement
+    from advseg.robot.study import short_line_agreement
 
     net = SimpleNamespace(detections=[None, (1.0, 1.0), (2.0, 2.0), (9.0, 9.0)])
     gt = SimpleNamespace(detections=[(1.0, 1.0), (1.0, 1.0), (2.0, 5.0), None])  # the last frame shows no needle

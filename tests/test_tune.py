@@ -13,7 +13,8 @@ import optuna
 import pytest
 from conftest import ROOT, compose_cfg, tiny_train_overrides
 
-from advseg.cli.tune import train_overrides, tune
+from advseg.cli.tune import tune
+from advseg.jobs.tuning import train_overrides
 from advseg.training.module import AdvSegModule
 
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from ..config import compose_config, select, to_dict
-from ..evaluation import evaluate
+from ..config import select, to_dict
+from ..evaluation import EvalRequest, evaluate
 from ..jsonio import write_json
 from ..sim import SimConfig
 from ..training.progress import clock
@@ -50,8 +50,7 @@ def demo(cfg: DictConfig) -> dict:
     best = out / "checkpoints" / "best.ckpt"
     ev_dir = out / "eval_heldout"
     t1 = time.perf_counter()
-    summary = evaluate(compose_config("eval", [f"ckpt_path={best}", f"data.root={root}", f"paths.output_dir={ev_dir}",
-                                               f"n_overlays={int(held['n_overlays'])}"]))
+    summary = evaluate(EvalRequest(root, ev_dir, ckpt_path=best, n_overlays=int(held["n_overlays"])))
     stages["evaluate_s"] = time.perf_counter() - t1
     stages["total_s"] = time.perf_counter() - t0
     lines = [

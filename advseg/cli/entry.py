@@ -12,19 +12,13 @@ from pathlib import Path
 from typing import Any
 
 from ..config import CONFIG_DIR
+from ..jobs.schemas import register_schemas
 
-# Modules whose dataclasses are registered as structured configs (imported before composing).
-SCHEMA_MODULES = ("advseg.sim.config", "advseg.needle", "advseg.robot.trial")
 EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_JOBS_FAILED = 2, 130, 1
 
 
 class BadInput(Exception):
     """A user-facing failure: the message is the one line printed, the exit status is 2."""
-
-
-def register_schemas() -> None:
-    for name in SCHEMA_MODULES:
-        importlib.import_module(name)
 
 
 def bad_input_types() -> tuple[type[BaseException], ...]:
@@ -103,7 +97,7 @@ def _remove_if_empty(folder: Path | None) -> None:
 def run_verb(target: str, cfg: Any, created: Path | None = None) -> Any:
     """Run ``module:function`` on the config; bad input exits 2 with one line; Ctrl-C exits 130."""
     logging.getLogger("lightning.pytorch").propagate = False  # Lightning prints its own lines
-    from .launcher import JobsFailed
+    from ..jobs.launcher import JobsFailed
 
     module, _, name = target.partition(":")
     fn = getattr(importlib.import_module(module), name)

@@ -12,8 +12,8 @@ from omegaconf import DictConfig
 from ..config import to_dict
 from ..data.format import IMAGE_DIR, MASK_DIR, list_stems, parse_info, read_png
 from ..jsonio import write_json
-from ..needle import DetectionConfig, MisalignmentMonitor, MonitorConfig
-from ..needle.monitor import plot_monitor
+from ..needle import DetectionConfig, MonitorConfig
+from ..needle.monitor import detection_summary, monitor_frames, plot_monitor
 from ..sim import Renderer, SimConfig
 from ..sim.sweeps import plan_misalignment_event, render_sweep
 
@@ -44,26 +44,21 @@ def _frames_from_folder(cfg: DictConfig):
 def run_monitor(cfg: DictConfig) -> dict:
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    segmenter = None
+    segment = None
     if cfg.get("ckpt_path") or cfg.get("model"):
         from ..inference import Segmenter
 
         segmenter = Segmenter.from_config(cfg)
+
+        def segment(image: np.ndarray) -> np.ndarray:
+            return segmenter.predict(image).mask
+
     frames = _frames_from_sim(cfg) if cfg.source == "sim" else _frames_from_folder(cfg)
-    mon = None
-    rows = []
-    for spacing, image, mask, info in frames:
-        if mon is None:
-            mon = MisalignmentMonitor(MonitorConfig(**to_dict(cfg.misalignment)), DetectionConfig(**to_dict(cfg.needle)), spacing)
-        if segmenter is not None:
-            mask = segmenter.predict(image).mask
-        elif mask is None:
-            raise ValueError(f"{cfg.folder}: frame {info.get('id')} has no mask; pass ckpt_path= to segment the frames")
-        st = mon.update(mask)
-        rows.append({"frame": st.frame, "length_mm": st.length_mm, "reference_mm": st.reference_mm,
-                     "deviation": st.deviation, "misaligned": int(st.misaligned), **info})
-    if not rows:
-        raise ValueError("no frames to monitor")
+    try:
+        rows = monitor_frames(frames, MonitorConfig(**to_dict(cfg.misalignment)), DetectionConfig(**to_dict(cfg.needle)),
+                              segment)
+    except ValueError as e:
+        raise ValueError(f"{cfg.get('folder') if cfg.source != 'sim' else 'source=sim'}: {e}") from None
     with (out / "monitor.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
         w.writeheader()
@@ -71,15 +66,8 @@ def run_monitor(cfg: DictConfig) -> dict:
     summary = {"n_frames": len(rows), "flagged_frames": int(sum(r["misaligned"] for r in rows)),
                "monitor": to_dict(cfg.misalignment), "source": cfg.source}
     if cfg.source == "sim":
-        onset = int(cfg.scenario.onset_frame)
-        flags = [r["frame"] for r in rows if r["misaligned"]]
-        after = [f for f in flags if f >= onset]
-        summary.update(onset_frame=onset, detection_delay_frames=(after[0] - onset) if after else None,
-                       detected=bool(after), false_alarms=sum(1 for f in flags if f < onset),
-                       scenario=to_dict(cfg.scenario))
+        summary.update(detection_summary(rows, int(cfg.scenario.onset_frame)), scenario=to_dict(cfg.scenario))
     write_json(out / "summary.json", summary)
     plot_monitor(rows, summary, out / "monitor.png")
     print(json.dumps(summary, indent=2))
     return summary
-
-

@@ -1,5 +1,5 @@
 """The evaluation engine: a model (or predicted masks) against a dataset's masks, the paper's metrics."""
 
-from .engine import draw_overlay, evaluate, select_ids
+from .engine import EvalRequest, draw_overlay, evaluate, select_ids
 
-__all__ = ["draw_overlay", "evaluate", "select_ids"]
+__all__ = ["EvalRequest", "draw_overlay", "evaluate", "select_ids"]

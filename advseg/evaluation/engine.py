@@ -6,6 +6,7 @@ import csv
 import json
 import math
 import time
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import cv2
@@ -94,37 +95,76 @@ def draw_overlay(image: np.ndarray, gt: np.ndarray, pred: np.ndarray, gt_n: Dete
     return np.hstack(panels)
 
 
-def evaluate(cfg: DictConfig) -> dict:
-    """Evaluate and write ``per_image.csv``, ``metrics.json`` and optional overlays to ``paths.output_dir``."""
-    data = to_dict(cfg.data)
-    root = Path(data["root"])
+@dataclass
+class EvalRequest:
+    """What ``scripts/eval.py`` scores, typed: the Python API (``evaluate(EvalRequest(root, out, ckpt_path=...))``).
+
+    Exactly one of ``ckpt_path``, ``model`` (an export) and ``predictions_dir`` (masks from another
+    tool, same file names). The fields mirror ``configs/eval.yaml``.
+    """
+
+    root: Path
+    out: Path
+    ckpt_path: str | Path | None = None
+    model: str | Path | None = None
+    predictions_dir: str | Path | None = None
+    split: str = "all"
+    splits_file: str | Path | None = None  # default: splits.json of the checkpoint's run folder
+    allow_train_frames: bool = False
+    threshold: float | None = None
+    device: str = "cpu"
+    crop: str | None = None
+    tta: str = "none"
+    adapt: str = "none"
+    adapt_frames: int = 64
+    n_overlays: int = 8
+    needle: DetectionConfig = field(default_factory=DetectionConfig)
+    continuity_threshold: float = 0.7
+    trust_torchscript: bool = False
+
+    def get(self, key: str, default=None):
+        """Mapping-style access, so the shared readers (``Segmenter.from_config``, ``adapt_mode``) take it."""
+        return getattr(self, key, default)
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> "EvalRequest":
+        data = to_dict(cfg.data)
+        names = {f.name for f in fields(cls)} - {"root", "out", "needle", "split", "splits_file"}
+        return cls(root=Path(data["root"]), out=Path(cfg.paths.output_dir), split=data.get("split", "all"),
+                   splits_file=data.get("splits_file"), needle=DetectionConfig(**to_dict(cfg.needle)),
+                   **{k: cfg.get(k) for k in names if k in cfg})
+
+
+def evaluate(request: EvalRequest | DictConfig) -> dict:
+    """Evaluate and write ``per_image.csv``, ``metrics.json`` and optional overlays to ``request.out``.
+
+    The verb passes its config; library code passes an :class:`EvalRequest`."""
+    req = request if isinstance(request, EvalRequest) else EvalRequest.from_config(request)
+    root, out, needle_cfg, split = Path(req.root), Path(req.out), req.needle, req.split
     rep = check_dataset(root)
     rep.raise_if_failed()
-    needle_cfg = DetectionConfig(**to_dict(cfg.needle))
-    out = Path(cfg.paths.output_dir)
-
-    ckpt = cfg.get("model") or cfg.get("ckpt_path")
-    pred_dir = cfg.get("predictions_dir")
-    if sum(bool(v) for v in (cfg.get("model"), cfg.get("ckpt_path"), pred_dir)) != 1:
+    ckpt = req.model or req.ckpt_path
+    pred_dir = req.predictions_dir
+    if sum(bool(v) for v in (req.model, req.ckpt_path, pred_dir)) != 1:
         raise ValueError("give exactly one of ckpt_path=RUN/checkpoints/best.ckpt, model=EXPORT/model.json or "
                          "predictions_dir=DIR")
-    adapt, adapt_n = adapt_mode(cfg)
+    adapt, adapt_n = adapt_mode(req)
     if adapt != "none" and not ckpt:
         raise ValueError(f"adapt={adapt} adapts a network: give ckpt_path=..., not predictions_dir=")
     if ckpt:
-        refuse_training_frames(ckpt, root, data.get("split", "all"), bool(cfg.get("allow_train_frames", False)))
-    splits_file = data.get("splits_file")
+        refuse_training_frames(ckpt, root, split, bool(req.allow_train_frames))
+    splits_file = req.splits_file
     if splits_file is None and ckpt and str(ckpt).endswith(".ckpt"):
         candidate = Path(ckpt).resolve().parent.parent / "splits.json"
         splits_file = candidate if candidate.exists() else None
-    ids = select_ids(root, data.get("split", "all"), Path(splits_file) if splits_file else None)
+    ids = select_ids(root, split, Path(splits_file) if splits_file else None)
     if not ids:
-        raise ValueError(f"no frames to evaluate in {root} (split={data.get('split', 'all')})")
+        raise ValueError(f"no frames to evaluate in {root} (split={split})")
     segmenter = None
     if ckpt:
         from ..inference import Segmenter
 
-        segmenter = Segmenter.from_config(cfg)
+        segmenter = Segmenter.from_config(req)
         if adapt == "bn":  # transductive: the statistics of the frames being scored, never their masks
             segmenter.adapt_batchnorm(read_png(frame_file(root / IMAGE_DIR, fid)) for fid in spread(ids, adapt_n))
     else:
@@ -135,10 +175,10 @@ def evaluate(cfg: DictConfig) -> dict:
                                     f"e.g. {missing[:3]}")
     out.mkdir(parents=True, exist_ok=True)
     manifest = {r["id"]: r for r in (read_manifest(root) or [])}
-    n_overlays = int(cfg.get("n_overlays", 0) or 0)
+    n_overlays = int(req.n_overlays or 0)
     if n_overlays:
         (out / "overlays").mkdir(exist_ok=True)
-    t_con = float(cfg.get("continuity_threshold", 0.7))
+    t_con = float(req.continuity_threshold)
 
     rows = []
     for k, fid in enumerate(ids):
@@ -183,9 +223,9 @@ def evaluate(cfg: DictConfig) -> dict:
     summary["source"] = {"ckpt_path": str(ckpt) if ckpt else None, "predictions_dir": str(pred_dir) if pred_dir else None,
                          "checkpoint_phase": segmenter.phase if segmenter else None,
                          "adapt": adapt, "adapted_frames": segmenter.adapted_frames if segmenter else 0,
-                         "data_root": str(root), "split": data.get("split", "all"),
+                         "data_root": str(root), "split": split,
                          "pixel_spacing_mm": list(rep.info.pixel_spacing_mm),
-                         "needle": to_dict(cfg.needle), "continuity_threshold": t_con}
+                         "needle": asdict(needle_cfg), "continuity_threshold": t_con}
     write_json(out / "metrics.json", summary)
     print(format_table(summary))
     return summary

@@ -13,6 +13,7 @@ A frame with no needle has length 0.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -75,6 +76,37 @@ class MisalignmentMonitor:
         state = MonitorState(self.frame, needle, length, ref, dev, flag)
         self.frame += 1
         return state
+
+
+Frame = tuple[tuple[float, float], np.ndarray, "np.ndarray | None", dict]  # spacing, image, mask, extra columns
+
+
+def monitor_frames(frames: Iterable[Frame], cfg: MonitorConfig, needle_cfg: DetectionConfig,
+                   segment: Callable[[np.ndarray], np.ndarray] | None = None) -> list[dict]:
+    """One row per frame (length, reference, deviation, flag, the frame's own columns); the first frame's
+    spacing is the monitor's. ``segment`` (image -> mask) replaces the frames' own masks."""
+    mon, rows = None, []
+    for spacing, image, mask, info in frames:
+        if mon is None:
+            mon = MisalignmentMonitor(cfg, needle_cfg, spacing)
+        if segment is not None:
+            mask = segment(image)
+        elif mask is None:
+            raise ValueError(f"frame {info.get('id')} has no mask; pass ckpt_path= to segment the frames")
+        st = mon.update(mask)
+        rows.append({"frame": st.frame, "length_mm": st.length_mm, "reference_mm": st.reference_mm,
+                     "deviation": st.deviation, "misaligned": int(st.misaligned), **info})
+    if not rows:
+        raise ValueError("no frames to monitor")
+    return rows
+
+
+def detection_summary(rows: list[dict], onset: int) -> dict:
+    """For a sweep misaligned from frame ``onset`` on: the delay to the first flag after it, false alarms before."""
+    flags = [r["frame"] for r in rows if r["misaligned"]]
+    after = [f for f in flags if f >= onset]
+    return {"onset_frame": onset, "detection_delay_frames": (after[0] - onset) if after else None,
+            "detected": bool(after), "false_alarms": sum(1 for f in flags if f < onset)}
 
 
 def plot_monitor(rows: list[dict], summary: dict, path: Path) -> None:

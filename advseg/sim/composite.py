@@ -89,9 +89,13 @@ def cut_gaps(coherent: np.ndarray, mask: np.ndarray, spacing: tuple[float, float
     lo, hi = float(t_mask.min()), float(t_mask.max())
     out, gaps = coherent.copy(), []
     for _ in range(n):
-        length = min(draw(rng, gap_mm), hi - lo)
-        start = float(rng.uniform(lo, hi - length))
-        out[(t >= start) & (t < start + length)] = 0
+        length = draw(rng, gap_mm)
+        if length >= hi - lo:  # the whole shaft (a half-open stretch could keep an end pixel by rounding)
+            start, length = lo, hi - lo
+            out[(t >= lo) & (t <= hi)] = 0
+        else:
+            start = float(rng.uniform(lo, hi - length))
+            out[(t >= start) & (t < start + length)] = 0
         gaps.append((start - lo, start - lo + length))
     return out, gaps
 

@@ -11,12 +11,11 @@ later launcher can tell a job that is still running (not submitted twice) from o
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-
 import os
 import socket
 import subprocess
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -87,7 +86,7 @@ def global_rank() -> int:
 
 def job_entry(fn: Callable[..., Any], args: tuple, record: str) -> Any:
     """What a submitted job runs: ``fn(*args)``, with its state in ``job.json`` (written by rank 0)."""
-    from .entry import register_schemas
+    from .schemas import register_schemas
 
     register_schemas()  # a fresh job process composes configs that use the structured schemas
     path = Path(record) / JOB_FILE
