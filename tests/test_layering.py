@@ -100,3 +100,69 @@ def test_the_checker_sees_an_upward_import(tmp_path):
         assert imported_units(f) == {"training", "cli"}
     finally:
         PKG = old
+
+
+def module_of(path: Path) -> str:
+    rel = path.relative_to(PKG.parent).with_suffix("")
+    parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+    return ".".join(parts)
+
+
+def imported_modules(path: Path) -> set[str]:
+    """The advseg modules a file imports anywhere (``from pkg import name`` counts ``pkg.name`` when it is a module)."""
+    own = module_of(path).split(".")
+    pkg = own if path.name == "__init__.py" else own[:-1]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            base = (pkg[: len(pkg) - (node.level - 1)] if node.level else [])
+            mod = ".".join(base + (node.module.split(".") if node.module else []))
+            if not mod.startswith("advseg"):
+                continue
+            for a in node.names:
+                sub = f"{mod}.{a.name}"
+                out.add(sub if (PKG.parent / sub.replace(".", "/")).with_suffix(".py").is_file()
+                        or (PKG.parent / sub.replace(".", "/")).is_dir() else mod)
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names if a.name.startswith("advseg"))
+    return out - {module_of(path)}
+
+
+def module_cycle(g: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}
+
+    def visit(u: str, stack: list[str]) -> list[str] | None:
+        state[u] = 1
+        for v in sorted(g.get(u, ())):
+            if state.get(v) == 1:
+                return stack[stack.index(v):] + [v]
+            if not state.get(v) and (found := visit(v, stack + [v])):
+                return found
+        state[u] = 2
+        return None
+
+    for u in sorted(g):
+        if not state.get(u) and (found := visit(u, [u])):
+            return found
+    return None
+
+
+def test_no_module_cycle_inside_packages():
+    """Module to module, lazy imports included; a package's ``__init__`` re-exporting its modules is not a
+    cycle with them (the modules import each other, not the ``__init__``)."""
+    g = {module_of(p): imported_modules(p) for p in PKG.rglob("*.py")}
+    inits = {module_of(p) for p in PKG.rglob("__init__.py")}
+    g = {u: {v for v in vs if v not in inits or not u.startswith(v + ".")} for u, vs in g.items()}
+    cycle = module_cycle(g)
+    assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_the_module_checker_finds_a_lazy_cycle():
+    assert module_cycle({"a.x": {"a.y"}, "a.y": {"a.z"}, "a.z": {"a.x"}}) == ["a.x", "a.y", "a.z", "a.x"]
+    assert module_cycle({"a.x": {"a.y"}, "a.y": set()}) is None
+
+
+def test_no_library_module_imports_the_cli():
+    bad = sorted(module_of(p) for p in PKG.rglob("*.py")
+                 if unit_of(p) != "cli" and any(m.startswith("advseg.cli") for m in imported_modules(p)))
+    assert not bad, f"library modules importing advseg.cli: {bad}"
