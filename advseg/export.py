@@ -147,7 +147,8 @@ def export_model(ckpt_path: str | Path, fmt: str, out: str | Path, fp16: bool = 
 
     ``int8`` (ONNX only): static int8 quantisation calibrated on simulated and composite frames; its
     check is the masks' IoU against the checkpoint (at least :data:`INT8_MIN_IOU` on every frame)."""
-    from .inference import Segmenter, mask_iou
+    from .inference import Segmenter
+    from .metrics.pixel import mask_iou
 
     if fmt not in FORMATS:
         raise ExportError(f"format={fmt!r}: must be one of {list(FORMATS)}")

@@ -44,12 +44,6 @@ def export_sidecar(path: str | Path) -> Path | None:
     return path if path.suffix == ".json" else path.parent / "model.json"
 
 
-def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
-    """IoU of two boolean masks (1.0 when both are empty)."""
-    union = np.logical_or(a, b).sum()
-    return float(np.logical_and(a, b).sum() / union) if union else 1.0
-
-
 class ExportedNetwork:
     """An exported generator (ONNX Runtime, OpenVINO or TorchScript) behind one ``__call__``."""
 

@@ -135,6 +135,7 @@ def backends(model: torch.nn.Module, size: int, threads: int, work: Path) -> dic
 
 def agreement(fns: dict, size: int) -> dict:
     from advseg.export import sample_frames
+    from advseg.metrics.pixel import mask_iou
 
     frames = [f.astype(np.float32) / 255.0 for f in sample_frames((size, size), n=3, seed=1)]
     x = np.stack(frames)[:, None]
@@ -142,10 +143,7 @@ def agreement(fns: dict, size: int) -> dict:
     res = {}
     for name, fn in fns.items():
         p = 1 / (1 + np.exp(-fn(x)))
-        a, b = ref > 0.5, p > 0.5
-        union = np.logical_or(a, b).sum()
-        res[name] = {"max_abs_prob_diff": float(np.abs(p - ref).max()),
-                     "mask_iou": float(np.logical_and(a, b).sum() / union) if union else 1.0}
+        res[name] = {"max_abs_prob_diff": float(np.abs(p - ref).max()), "mask_iou": mask_iou(ref > 0.5, p > 0.5)}
     return res
 
 

@@ -134,7 +134,8 @@ def export(ckpt: Path, backend: str, work: Path, env: dict) -> Path:
 def agreement(ckpt: Path, model: Path, video: Path, every: int = 4) -> dict:
     """Mask IoU of an export against the checkpoint on every ``every``-th frame of the recording."""
     from advseg.data.importers.sources import open_recording
-    from advseg.inference import Segmenter, mask_iou
+    from advseg.inference import Segmenter
+    from advseg.metrics.pixel import mask_iou
 
     ref, other = Segmenter.from_model(ckpt), Segmenter.from_model(model)
     ious, diffs = [], []

@@ -87,6 +87,8 @@ def _corrupt(src: Path, dst: Path) -> dict[str, str]:
     faults["values"] = ids[4]
     cv2.imwrite(str(dst / "images" / f"{ids[5]}.png"), np.zeros((128, 128, 3), np.uint8) + [0, 0, 255])
     faults["colour"] = ids[5]
+    cv2.imwrite(str(dst / "images" / f"{ids[6]}.png"), np.zeros((128, 128, 3), np.uint8) + 90)
+    faults["grey_rgb"] = ids[6]
     (dst / "dataset.json").write_text("{not json")
     faults["json"] = "dataset.json"
     return faults
@@ -103,6 +105,10 @@ def test_checker_reports_every_planted_fault(sim_dataset, tmp_path):
     assert f"{faults['size']}.png: size (50, 60) differs" in text
     assert f"{faults['values']}.png: mask has 3 values" in text
     assert f"{faults['colour']}.png: colour image" in text
+    # one definition of colour (advseg.data.format.is_colour): grey saved as RGB is not colour, but the
+    # format stores one channel
+    assert f"{faults['grey_rgb']}.png: grey frame stored with 3 equal channels" in text
+    assert f"{faults['grey_rgb']}.png: colour" not in text
     assert "dataset.json: malformed JSON" in text
     # orphan.png has no manifest row problem; the manifest still names the image without mask
     assert len(rep.problems) >= 7

@@ -12,7 +12,8 @@ import pytest
 
 from advseg.checkpoint import CheckpointError
 from advseg.export import export_model, sample_frames
-from advseg.inference import Segmenter, mask_iou
+from advseg.inference import Segmenter
+from advseg.metrics.pixel import mask_iou
 from advseg.needle import find_needle
 
 ROOT = Path(__file__).resolve().parents[1]

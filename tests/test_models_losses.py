@@ -3,6 +3,7 @@
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import segmentation_models_pytorch.losses as smp_losses
 import torch
@@ -348,3 +349,21 @@ def test_soft_mask_remedies_label_smoothing_blur_and_noise():
     noisy = m.real_masks(y)
     assert 0.0 <= float(noisy.min()) and float(noisy.max()) <= 1.0 and 0.03 < float((noisy - y).abs().mean()) < 0.1
     assert torch.equal(AdvSegModule(discriminator={"head": "global"}, **base).real_masks(y), y)
+
+
+def test_one_iou_for_validation_evaluation_and_export_agreement():
+    from advseg.metrics.pixel import confusion, iou, mask_iou, per_image
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a, b = rng.random((2, 17, 23)) > rng.uniform(0.2, 0.9, size=(2, 1, 1))
+        expected = np.logical_and(a, b).sum() / np.logical_or(a, b).sum()
+        assert mask_iou(a, b) == pytest.approx(expected)
+        assert mask_iou(torch.from_numpy(a), torch.from_numpy(b)) == pytest.approx(expected)
+        assert float(per_image(torch.from_numpy(a)[None], torch.from_numpy(b)[None])["iou"][0]) == pytest.approx(expected)
+    empty = np.zeros((8, 8), bool)
+    assert mask_iou(empty, empty) == 1.0  # two predictions that agree on an empty frame
+    assert float(iou(*confusion(torch.zeros(1, 8, 8), torch.zeros(1, 8, 8)))[0]) == 0.0  # no needle: no overlap score
+    one = empty.copy()
+    one[2:4, 2:6] = True
+    assert mask_iou(one, empty) == 0.0 and mask_iou(one, one) == 1.0

@@ -95,6 +95,10 @@ def test_empty_and_noise_masks_are_no_needle():
     assert find_needle(noise) is None
     r = evaluate_frame(noise, np.zeros((64, 64), bool), (0.1, 0.1))
     assert r.metrics["false_positive"] == 0.0 and math.isnan(r.metrics["iou"])
+    line = np.zeros((64, 64), bool)
+    line[30:32, 5:60] = True  # a needle-like line on a needle-free frame: a false positive
+    assert evaluate_frame(line, np.zeros((64, 64), bool), (0.1, 0.1)).metrics["false_positive"] == 1.0
+    assert evaluate_frame(line, line, (0.1, 0.1)).metrics["false_positive"] == 0.0
 
 
 def test_a_crossing_too_small_to_determine_is_missed_only_without_overlap():

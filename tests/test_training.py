@@ -51,7 +51,7 @@ def test_both_phases_run_and_write_a_complete_run_folder(sim_dataset, tmp_path):
     assert meta["seed"] == 3 and meta["git_commit"] and "torch" in meta["packages"]
     assert meta["loss"]["contextual_vgg_weights"] == "random" and meta["loss"]["adversarial_weight"] == 0.1
     assert meta["discriminator"]["head"] == "flatten" and meta["discriminator"]["receptive_field_px"] == [64, 64]
-    assert set(m["final"]) >= {"iou", "dice", "recall", "precision", "fp_frames"}
+    assert set(m["final"]) >= {"iou", "dice", "recall", "precision", "marked_empty_frames"}
     assert m["final"]["loss"] is None  # val/loss is not computed unless asked for or monitored
     assert any((out / "tensorboard").iterdir())
     ckpt = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)

@@ -15,6 +15,7 @@ from .format import (
     MASK_DIR,
     DatasetError,
     DatasetInfo,
+    is_colour,
     list_stems,
     parse_info,
     read_manifest,
@@ -62,7 +63,9 @@ def _check_pair(img_path: Path, mask_path: Path, problems: list[str]):
         problems.append(str(e))
         mask = None
     if img is not None and img.ndim == 3 and img.shape[2] > 1:
-        problems.append(f"{img_path}: colour image with {img.shape[2]} channels (grayscale required)")
+        problems.append(f"{img_path}: colour image with {img.shape[2]} channels (grayscale required)" if is_colour(img)
+                        else f"{img_path}: grey frame stored with {img.shape[2]} equal channels; the format stores "
+                             "one channel (re-save it as grayscale, or import it with scripts/import_data.py)")
         img = None
     if mask is not None and mask.ndim == 3:
         problems.append(f"{mask_path}: mask has {mask.shape[2]} channels (single channel required)")

@@ -110,6 +110,11 @@ class FrameResult:
     gt_needle: DetectedNeedle | None
 
 
+def is_false_positive(gt: np.ndarray, pred_needle: DetectedNeedle | None) -> bool:
+    """The one false-positive frame: no needle in the truth, and needle determination finds one."""
+    return not bool(np.asarray(gt).any()) and pred_needle is not None
+
+
 def evaluate_frame(pred: np.ndarray, gt: np.ndarray, spacing: tuple[float, float], cfg: DetectionConfig | None = None,
                    t_con: float = T_CON, pred_needle: DetectedNeedle | None = None) -> FrameResult:
     """All metrics of one frame (boolean native-resolution masks)."""
@@ -138,7 +143,7 @@ def evaluate_frame(pred: np.ndarray, gt: np.ndarray, spacing: tuple[float, float
         m.update(tip_error_mm=nan, angle_error_deg=nan, center_error_mm=nan,
                  pred_length_mm=pr_n.length_mm if pr_n else nan, gt_length_mm=gt_n.length_mm if gt_n else nan,
                  axis_found=0.0 if has_gt and gt_n is not None else nan)
-    m["false_positive"] = float((not has_gt) and pr_n is not None)
+    m["false_positive"] = float(is_false_positive(gt, pr_n))
     # A ground truth too small for the determination (a transverse crossing, a needle just entering)
     # cannot be "found" as a needle; such a frame is missed when no predicted pixel lies on it (recall 0).
     found = pr_n is not None if gt_n is not None else bool(has_gt and m["recall"] > 0)

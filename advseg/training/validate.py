@@ -37,7 +37,7 @@ def untrusted_targets(node: Any, key: str = "") -> list[tuple[str, str]]:
 
 
 # Keys the validation loop logs (val/<k>); ``monitor`` must be one of them.
-MONITOR_KEYS = ("val/iou", "val/dice", "val/recall", "val/precision", "val/fp_frames", "val/loss")
+MONITOR_KEYS = ("val/iou", "val/dice", "val/recall", "val/precision", "val/marked_empty_frames", "val/loss")
 
 
 def validate_train_config(cfg: DictConfig) -> None:
