@@ -32,14 +32,19 @@ def test_export_agrees_with_the_checkpoint(exports, fmt):
     ckpt, paths = exports
     spec = json.loads(paths[fmt].read_text())
     assert spec["format"] == fmt and spec["check"]["max_abs_prob_diff"] < 1e-3 and spec["input_shape"] == [64, 64]
-    eager = Segmenter.from_checkpoint(ckpt, threshold=0.3)
-    exported = Segmenter.from_model(paths[fmt], threshold=0.3, trust_torchscript=fmt == "torchscript")
+    frames = sample_frames((120, 130), n=4, seed=3)
+    # The threshold at the eager model's 90th percentile: masks of about a tenth of each frame, so
+    # agreement is judged on marked pixels, never on two empty masks (a tiny model's probabilities are flat).
+    threshold = float(np.quantile(Segmenter.from_checkpoint(ckpt).predict(frames[0]).prob, 0.9))
+    eager = Segmenter.from_checkpoint(ckpt, threshold=threshold)
+    exported = Segmenter.from_model(paths[fmt], threshold=threshold, trust_torchscript=fmt == "torchscript")
     assert exported.network is not None and exported.generator is None
     spacing = (0.08, 0.08)
-    for img in sample_frames((120, 130), n=4, seed=3):
+    for img in frames:
         a, b = eager.predict(img), exported.predict(img)
         assert a.prob.shape == b.prob.shape == img.shape
         assert np.abs(a.prob - b.prob).max() < 1e-3
+        assert 0.01 < a.mask.mean() < 0.5, "agreement must be judged on masks that mark something"
         assert mask_iou(a.mask, b.mask) >= 0.99
         na, nb = find_needle(a.mask, spacing), find_needle(b.mask, spacing)
         assert (na is None) == (nb is None)

@@ -38,6 +38,23 @@ def test_gradcam_grid_for_unetplusplus_and_deeplabv3plus(two_runs, sim_dataset, 
         assert v["n_frames_with_prediction"] + n_missing == 2
         if v["n_frames_with_prediction"]:
             assert 0.0 <= v["mean_mass_in_needle"] <= 1.0
+    # The maps themselves, at a threshold where each model marks a tenth of the frame: a CAM that is
+    # zero everywhere, constant, or on another grid would pass the table above unnoticed.
+    import numpy as np
+
+    from advseg.data.format import IMAGE_DIR, MASK_DIR, read_png
+    from advseg.explain.gradcam import gradcam_frame
+    from advseg.inference import Segmenter
+
+    fid = s["frames"][0]
+    image = read_png(sim_dataset / IMAGE_DIR / f"{fid}.png")
+    gt = read_png(sim_dataset / MASK_DIR / f"{fid}.png") > 0
+    for ckpt in two_runs.values():
+        threshold = float(np.quantile(Segmenter.from_checkpoint(ckpt).predict(image).prob, 0.9))
+        res = gradcam_frame(Segmenter.from_checkpoint(ckpt, threshold=threshold), image, gt)
+        assert res.has_prediction and res.cam.shape == image.shape
+        assert res.cam.min() >= 0 and res.cam.max() > 0 and res.cam.std() > 0
+        assert 0.0 <= res.mass_in_needle <= 1.0
 
 
 def test_frames_without_prediction_are_reported(two_runs, sim_dataset, tmp_path):

@@ -52,10 +52,25 @@ def test_attention_unet_gates_every_skip():
     gates = [m for m in g.modules() if isinstance(m, AttentionGate)]
     assert len(gates) == 4  # five decoder blocks, the last has no skip
     g.eval()
-    g(torch.rand(1, 1, 64, 64))
+    for gate in gates:
+        gate.last_alpha = None
+    x = torch.rand(1, 1, 64, 64)
+    with torch.no_grad():
+        y = g(x)
+    sizes = set()
     for gate in gates:
         a = gate.last_alpha
+        assert a is not None, "a gate that the forward pass did not use"
         assert a.shape[1] == 1 and float(a.min()) >= 0 and float(a.max()) <= 1
+        assert float(a.std()) > 0  # a coefficient map, not one constant
+        sizes.add(tuple(a.shape[2:]))
+    assert sizes == {(32, 32), (16, 16), (8, 8), (4, 4)}  # one gate per skip resolution of a 64 px input
+    # the gates act on the output: forcing every coefficient to 1 (no gating) changes it
+    for gate in gates:
+        gate.register_forward_hook(lambda m, inputs, out: inputs[1])
+    with torch.no_grad():
+        ungated = g(x)
+    assert float((ungated - y).abs().max()) > 1e-4
 
 
 def test_input_multiples_are_checked_with_a_clear_message():

@@ -259,24 +259,34 @@ def test_tissue_drag_turns_the_needle_about_its_skin_entry():
     assert res["e_theta_deg"] == pytest.approx(turn, abs=0.15)  # the rest of e_theta: the fit on noise-free masks
 
 
+MIN_SPEARMAN = 0.5
+
+
 def test_calibration_picks_the_closest_qualifying_level_set(tmp_path):
     from advseg.cli.reposition import run_reposition
 
     over = ["grid.theta_deg=[5,15]", "grid.dp_mm=[0,6]", "grid.trials=2", "figures=false", "sensitivity.scales=[0,1]",
             "calibrate.enabled=true", "calibrate.deformation_per_mm=[0.03,0.3]", "calibrate.drag_rotation_per_deg=[0,0.2]",
-            "calibrate.calibration_mm=[0.2]", "calibrate.calibration_deg=[0.2]", "calibrate.bend_mm=[0]", "calibrate.min_spearman=-1",
-            "calibrate.noise_repeats=3", f"paths.output_dir={tmp_path}"]
+            "calibrate.calibration_mm=[0.2]", "calibrate.calibration_deg=[0.2]", "calibrate.bend_mm=[0]",
+            f"calibrate.min_spearman={MIN_SPEARMAN}", "calibrate.noise_repeats=3", f"paths.output_dir={tmp_path}"]
     run_reposition(compose_cfg("reposition", GT + over))
     report = json.loads((tmp_path / "calibrated" / "calibration.json").read_text())
-    assert report["n_level_sets"] == 4 and report["n_qualifying"] == 4 and report["noise_repeats"] == 3
+    assert report["n_level_sets"] == 4 and report["noise_repeats"] == 3
+    # the rule, recomputed from the grid: qualifying sets have both rho above the threshold, the closest wins
+    qualifying = [x for x in report["grid"] if min(x["spearman"].values()) > MIN_SPEARMAN]
+    assert report["n_qualifying"] == len(qualifying) and 0 < len(qualifying) < 4  # the threshold must bite
+    closest = min(qualifying, key=lambda x: x["max_relative_difference"])
+    assert report["best"]["noise"] == closest["noise"]
+    closest_overall = min(report["grid"], key=lambda x: x["max_relative_difference"])
+    assert closest_overall["noise"] != closest["noise"]  # so the trend rule, not closeness alone, decides here
     assert all(x["e_p_mm"]["n"] == 3 * 8 for x in report["grid"])  # 8 trials, each with 3 noise draws
     assert (tmp_path / "calibrated" / "table2.md").read_text().count("/6)") == 4  # each cell: 2 trials x 3 draws
     best = report["best"]
-    assert best["max_relative_difference"] == min(x["max_relative_difference"] for x in report["grid"])
     by = {(x["noise"]["deformation_per_mm"], x["noise"]["drag_rotation_per_deg"]): x for x in report["grid"]}
     assert by[(0.3, 0.0)]["e_p_mm"]["mean"] > by[(0.03, 0.0)]["e_p_mm"]["mean"]  # more drag, larger e_p
     assert by[(0.03, 0.2)]["e_theta_deg"]["mean"] > by[(0.03, 0.0)]["e_theta_deg"]["mean"]  # turning, larger e_theta
-    assert report["noise"]["deformation_per_mm"] == best["noise"]["deformation_per_mm"]
+    table = (tmp_path / "calibrated" / "table2.md").read_text()  # the table is the winner's, not another set's
+    assert f"e_p {best['e_p_mm']['mean']:.2f} +- {best['e_p_mm']['std']:.2f} mm" in table
     for f in ("calibration.md", "table2.md", "sensitivity.md"):
         assert (tmp_path / "calibrated" / f).is_file()
 

@@ -12,6 +12,7 @@ from advseg.data.datamodule import NeedleDataModule
 from advseg.data.format import DatasetError
 from advseg.data.letterbox import Letterbox
 from advseg.data.splits import load_splits, make_splits, save_splits, sweep_of
+from advseg.metrics.pixel import mask_iou
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -123,7 +124,9 @@ def test_letterbox_round_trip(native, size, multiple):
     net = lb.pad((lb.resize(mask.astype(np.float32), p) >= 0.5).astype(np.float32), p)
     back = lb.to_native(net > 0.5, p)
     assert back.shape == native
-    assert (back == mask).mean() > 0.98
+    # overlap of the mask itself (pixel accuracy over the frame would hide losing half of a small mask)
+    assert mask_iou(back, mask) > 0.9
+    assert abs(int(back.sum()) - int(mask.sum())) <= 0.1 * mask.sum()
 
 
 def test_datamodule_batches_and_splits(sim_dataset, tmp_path):

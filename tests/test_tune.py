@@ -74,12 +74,19 @@ def test_a_failing_trial_is_recorded_and_the_study_goes_on(sim_dataset, tmp_path
 def test_pruning_callback_reports_every_epoch(sim_dataset, tmp_path):
     out = tmp_path / "pruned"
     run_tune(out, sim_dataset, "n_trials=3", "pruner.name=median", "pruner.n_startup_trials=1",
-             "pruner.n_warmup_steps=0", "sampler.name=tpe")
+             "pruner.n_warmup_steps=0", "sampler.name=tpe", "phases.supervised_epochs=2", "phases.adversarial_epochs=3")
     storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(out / "study.journal")))
     study = optuna.load_study(study_name="paper", storage=storage)
     finished = [t for t in study.trials if t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)]
     assert len(finished) == 3
-    assert all(len(t.intermediate_values) >= 1 for t in finished)
+    complete = [t for t in finished if t.state == optuna.trial.TrialState.COMPLETE]
+    assert complete  # the startup trial is never pruned
+    # every epoch of the judged (adversarial) phase is reported, counted from its start; none of phase 1
+    for t in complete:
+        assert sorted(t.intermediate_values) == [0, 1, 2]
+    for t in finished:
+        steps = sorted(t.intermediate_values)
+        assert steps == list(range(len(steps))) and 1 <= len(steps) <= 3
 
 
 def test_tune_keys_are_not_forwarded_to_training():
@@ -194,3 +201,17 @@ def test_pruning_reports_only_the_judged_phase():
     with pytest.raises(optuna.TrialPruned, match="epoch 0 of the adversarial phase"):
         cb.on_validation_end(SimpleNamespace(sanity_checking=False, current_epoch=2,
                                              callback_metrics={"val/iou": 0.1}), module)
+
+
+def test_report_of_trials_that_all_score_the_same_has_no_importance(tmp_path):
+    """fANOVA cannot split equal values (optuna raises 'zero total variance'): the report says so instead."""
+    from advseg.tune.study import parse_space, write_report
+
+    space = parse_space({"lr": {"type": "float", "low": 1e-4, "high": 1e-2, "log": True}})
+    study = optuna.create_study(direction="maximize", sampler=optuna.samplers.RandomSampler(seed=0))
+    study.optimize(lambda t: 0.0 * t.suggest_float("lr", 1e-4, 1e-2, log=True), n_trials=3)
+    report = write_report(study, tmp_path, space)
+    assert report["importance"] is None and "all 3 complete trials scored 0.0" in report["importance_note"]
+    assert not (tmp_path / "importance.json").exists() and (tmp_path / "trials.csv").is_file()
+    study.optimize(lambda t: t.suggest_float("lr", 1e-4, 1e-2, log=True), n_trials=3)
+    assert set(write_report(study, tmp_path, space)["importance"]["importances"]) == {"lr"}

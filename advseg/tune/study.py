@@ -202,12 +202,15 @@ def write_report(study: optuna.Study, out: Path, space: list[Param]) -> dict[str
         src = Path(best.user_attrs.get("run_dir", "")) / "config.yaml"
         if src.exists():
             (out / "best.yaml").write_text(f"# best trial {best.number}, value {best.value}\n" + src.read_text())
-    if len(done) >= 2:
+    if len(done) >= 2 and len({t.value for t in done}) > 1:  # fANOVA has nothing to explain in equal values
         evaluator = optuna.importance.FanovaImportanceEvaluator(seed=0)
         imp = optuna.importance.get_param_importances(study, evaluator=evaluator)
         report["importance"] = {"evaluator": "fANOVA (optuna.importance.FanovaImportanceEvaluator, seed 0)",
                                 "n_complete_trials": len(done), "importances": imp}
         write_json(out / "importance.json", report["importance"])
+    elif len(done) >= 2:
+        report["importance"] = None
+        report["importance_note"] = f"all {len(done)} complete trials scored {done[0].value}: no importance to estimate"
     _plots(trials, report.get("importance"), out)
     write_json(out / "report.json", report)
     return report
