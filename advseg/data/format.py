@@ -194,10 +194,10 @@ class ImportedFrame:
     record: dict = field(default_factory=dict)
 
 
-def _encode_png(img: np.ndarray) -> bytes:
+def _encode_png(img: np.ndarray, name: str = "frame") -> bytes:
     ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 3])
     if not ok:
-        raise RuntimeError("PNG encoding failed")
+        raise ValueError(f"{name}: cannot be encoded as PNG (dtype {img.dtype}, shape {img.shape})")
     return buf.tobytes()
 
 
@@ -219,8 +219,8 @@ def write_dataset(out: Path, frames: Iterable[tuple[str, object]], info: dict, o
     try:
         rows: list[dict] = []
         for fid, fr in frames:
-            (stage / IMAGE_DIR / f"{fid}.png").write_bytes(_encode_png(fr.image))
-            (stage / MASK_DIR / f"{fid}.png").write_bytes(_encode_png(fr.mask.astype(np.uint8) * 255))
+            (stage / IMAGE_DIR / f"{fid}.png").write_bytes(_encode_png(fr.image, f"{IMAGE_DIR}/{fid}.png"))
+            (stage / MASK_DIR / f"{fid}.png").write_bytes(_encode_png(fr.mask.astype(np.uint8) * 255, f"{MASK_DIR}/{fid}.png"))
             rows.append({"id": fid, **fr.record})
         keys = ["id", "sweep", "frame"] + sorted({k for r in rows for k in r} - {"id", "sweep", "frame"})
         with (stage / MANIFEST_FILE).open("w", newline="") as f:

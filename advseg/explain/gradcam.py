@@ -32,7 +32,8 @@ def default_target_layer(model: nn.Module) -> str:
         return f"decoder.blocks.{len(model.decoder.blocks) - 1}"
     convs = [n for n, m in model.named_modules() if isinstance(m, nn.Conv2d) and n.startswith("decoder")]
     if not convs:
-        raise ValueError("no decoder layer found; set gradcam.target_layer explicitly")
+        raise ValueError(f"target_layer=null: no decoder convolution in the {type(model).__name__} generator; give "
+                         "target_layer=<dotted module name> (one of its named_modules())")
     return convs[-1]
 
 
