@@ -25,7 +25,7 @@ def bad_input_types() -> tuple[type[BaseException], ...]:
     """The exceptions that mean bad input (a file, key, URL, checkpoint or value), not a bug."""
     from omegaconf.errors import OmegaConfBaseException
 
-    from ..training.module import NonFiniteLossError
+    from ..training.errors import NonFiniteLossError
 
     # ValueError covers ConfigError, DatasetError and CheckpointError; OSError every file error.
     return (BadInput, NonFiniteLossError, OmegaConfBaseException, ValueError, KeyError, OSError)

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from skimage.measure import LineModelND, ransac
-from sklearn.cluster import DBSCAN
 
 from ..geometry import fit_line
 from ..needle import DetectionConfig, find_needle
@@ -119,6 +118,8 @@ def fit_needle_3d(points: np.ndarray, eps_mm: float = 1.5, min_samples: int = 3,
     pts = np.asarray(points, float).reshape(-1, 3)
     if len(pts) < min_points:
         raise NeedleNotFound(f"needle not found: {len(pts)} detection(s), at least {min_points} needed", "too_few_points")
+    from sklearn.cluster import DBSCAN  # here: every verb registers this package's configs, few cluster
+
     labels = DBSCAN(eps=eps_mm, min_samples=min_samples).fit(pts).labels_
     clustered = labels >= 0
     if not clustered.any():

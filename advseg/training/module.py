@@ -27,6 +27,7 @@ from ..checkpoint import load_checkpoint, load_state_into
 from ..losses import SegmentationLoss, discriminator_loss, generator_adversarial_loss
 from ..metrics.pixel import MaskStats
 from ..models import Discriminator, build_generator
+from .errors import NonFiniteLossError
 from .interrupt import last_checkpoint
 from .optim import (
     PHASE_OPTIMIZERS,
@@ -37,10 +38,6 @@ from .optim import (
 )
 
 VAL_MODES = ("insertion", "transverse", "composite")  # validation frames reported per kind, as the manifest names them
-
-
-class NonFiniteLossError(RuntimeError):
-    """A loss term became NaN or infinite; the message names the term, the epoch and the step."""
 
 
 
