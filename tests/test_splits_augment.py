@@ -211,10 +211,46 @@ def test_mix_adds_its_share_of_every_epoch_to_training_only(sim_dataset, tmp_pat
     ([{"root": "X", "share": 0.6}, {"root": "X", "share": 0.5}], "shares sum to 1.1"),
     ([{"share": 0.2}], r"data.mix\[0\]="),
     ([{"root": "X", "share": True}], r"data.mix\[0\].share=True"),
+    ([{"root": "X", "share": 0.2, "mine": "yes"}], r"data.mix\[0\].mine='yes'"),
 ])
 def test_mix_refuses_bad_entries(sim_dataset, mix, match):
     with pytest.raises(ValueError, match=match):
         NeedleDataModule(sim_dataset, mix=mix)
+
+
+def test_mined_negatives_are_drawn_by_weight_with_a_key_per_draw(sim_dataset, tmp_path):
+    """data.mix mine=true: uniform draws until weights are set, then in proportion to them, reproducibly."""
+    neg = _negatives(tmp_path / "neg", n=4)
+    dm = NeedleDataModule(sim_dataset, image_size=(64, 64), batch_size=4, seed=0,
+                          mix=[{"root": str(neg), "share": 0.4, "mine": True}])
+    dm.setup("fit")
+    train, n_main = dm.datasets["train"], len(dm.splits["train"])
+    assert train.weights[0].is_shared() and train.weights[0].tolist() == [1.0] * 4
+
+    def draws(epochs):
+        return [train[e * len(train) + i]["id"] for e in epochs for i in range(n_main, len(train))]
+
+    first = draws(range(20))
+    assert {f"neg{k}" for k in range(4)} == set(first)  # uniform: every frame drawn
+    train.weights[0].copy_(torch.tensor([1.0, 1.0, 1.0, 97.0]))  # what the mining callback writes, in place
+    later = draws(range(20, 40))
+    assert later.count("neg3") / len(later) == pytest.approx(0.97, abs=0.03)
+    assert draws(range(20, 40)) == later  # the same epochs draw the same frames
+    # each draw reaches the folder with its own key (its augmentation seed), whose index is the frame drawn
+    from advseg.data.datamodule import NeedleDataset
+
+    keys, plain = [], NeedleDataset.__getitem__
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(NeedleDataset, "__getitem__", lambda self, key: (keys.append((self.root, key)), plain(self, key))[1])
+        got = draws(range(20, 23))
+    mined = [k for root, k in keys if root == neg]
+    assert len(mined) == len(got) == len(set(mined)) and [f"neg{k % 4}" for k in mined] == got
+
+
+def test_mining_refuses_a_folder_with_needles(sim_dataset):
+    dm = NeedleDataModule(sim_dataset, image_size=(64, 64), mix=[{"root": str(sim_dataset), "share": 0.2, "mine": True}])
+    with pytest.raises(ValueError, match=r"data.mix\[0\].mine=true: .* has a needle"):
+        dm.setup("fit")
 
 
 def test_evaluation_only_folders_are_never_trained_on(sim_dataset, tmp_path):

@@ -206,3 +206,32 @@ def test_time_left_uses_each_phases_own_epoch_time():
     assert remaining_seconds({"supervised": [10.0] * 4, "adversarial": [40.0]}, phases,
                              {"supervised": 4, "adversarial": 1}) == pytest.approx(40.0)
     assert clock(0) == "0:00" and clock(125.4) == "2:05" and clock(3725) == "1:02:05"
+
+
+def test_hard_negative_mining_scores_the_mined_frames_after_every_epoch(sim_dataset, tmp_path):
+    """data.mix mine=true: after each epoch the generator's marked share on every needle-free frame is
+    measured (hard_negatives.json); the last record equals the saved model's own marked shares."""
+    import numpy as np
+
+    from advseg.data.datamodule import NeedleDataset
+    from advseg.data.format import ImportedFrame, write_dataset
+    from advseg.data.letterbox import Letterbox
+
+    rng = np.random.default_rng(0)
+    frames = ((f"neg{i}", ImportedFrame(rng.integers(0, 255, (70, 90), dtype=np.uint8), np.zeros((70, 90), bool),
+                                        {"sweep": "neg", "frame": i})) for i in range(5))
+    neg = write_dataset(tmp_path / "neg", frames, {"pixel_spacing_mm": [0.1, 0.1], "name": "negatives"})
+    out = tmp_path / "run"
+    train(make_cfg(out, sim_dataset, "debug=fast", f"data.mix=[{{root:{neg},share:0.3,mine:true}}]"))
+    record = json.loads((out / "hard_negatives.json").read_text())
+    assert [e["epoch"] for e in record["epochs"]] == [0, 1]  # one supervised, one adversarial epoch
+    last = record["epochs"][-1]["folders"][0]
+    assert last["frames"] == 5 and len(last["top"]) == 5
+    shares = [t["marked_share"] for t in last["top"]]
+    assert shares == sorted(shares, reverse=True) and last["mean_marked_share"] == pytest.approx(np.mean(shares))
+    module = AdvSegModule.load_from_checkpoint(out / "checkpoints" / "last.ckpt", map_location="cpu").eval()
+    ds = NeedleDataset(neg, [f"neg{i}" for i in range(5)], Letterbox((64, 64), 32))
+    with torch.no_grad():
+        own = {f"neg{i}": float((torch.sigmoid(module.generator(ds[i]["image"][None])) > 0.5).double().mean())
+               for i in range(5)}
+    assert {t["id"]: t["marked_share"] for t in last["top"]} == pytest.approx(own, abs=1e-9)

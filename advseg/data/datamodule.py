@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -25,6 +26,7 @@ from .format import (
 from .letterbox import Letterbox
 from .normalise import normalise
 from .splits import load_splits, make_splits, save_splits, sweep_of
+
 
 def frame_modes(root: Path) -> dict[str, str]:
     """Frame id -> its kind from the manifest (insertion, transverse, composite); empty without one."""
@@ -151,14 +153,22 @@ class MixedDataset(Dataset):
     With ``n`` split frames and shares ``s_j`` (sum < 1), extra folder ``j`` adds
     ``round(s_j * n / (1 - sum s))`` draws per epoch; a folder smaller than that is cycled, so every
     frame of it is drawn equally often and each draw has its own augmentation seed.
-    Keys are ``epoch * len + index`` as for :class:`NeedleDataset`.
+    A ``mined`` folder (hard negatives) draws its frames with replacement in proportion to
+    :attr:`weights` (uniform until :class:`advseg.training.callbacks.HardNegativeMining` sets them
+    from the model's marked area); the weights sit in shared memory, so persistent data-loader
+    workers see each epoch's update. Keys are ``epoch * len + index`` as for :class:`NeedleDataset`.
     """
 
-    def __init__(self, main: NeedleDataset, extras: Sequence[tuple[NeedleDataset, float]]):
+    def __init__(self, main: NeedleDataset, extras: Sequence[tuple[NeedleDataset, float]],
+                 mined: Sequence[bool] | None = None, seed: int = 0):
         self.main, self.extras = main, [ds for ds, _ in extras]
         rest = 1.0 - sum(share for _, share in extras)
         self.draws = [max(1, round(share * len(main) / rest)) for _, share in extras]
         self.ids = list(main.ids)
+        self.seed = int(seed)
+        self.weights = [torch.ones(len(ds), dtype=torch.float64).share_memory_() if m else None
+                        for ds, m in zip(self.extras, mined or [False] * len(self.extras))]
+        self._orders: dict[tuple[int, int], np.ndarray] = {}
 
     def __len__(self) -> int:
         return len(self.main) + sum(self.draws)
@@ -166,41 +176,73 @@ class MixedDataset(Dataset):
     def load(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         if i < len(self.main):
             return self.main.load(i)
-        ds, slot, _ = self._locate(i)
-        return ds.load(slot % len(ds))
+        j, slot, _ = self._locate(i)
+        return self.extras[j].load(slot % len(self.extras[j]))
 
-    def _locate(self, i: int) -> tuple[NeedleDataset, int, int]:
+    def _locate(self, i: int) -> tuple[int, int, int]:
         """The extra folder of index ``i`` (past the split's frames), the slot within its draws, and its draws."""
         i -= len(self.main)
-        for ds, n in zip(self.extras, self.draws):
+        for j, n in enumerate(self.draws):
             if i < n:
-                return ds, i, n
+                return j, i, n
             i -= n
         raise IndexError(i)
+
+    def mined_order(self, j: int, epoch: int) -> np.ndarray:
+        """The frames of mined folder ``j`` drawn in ``epoch``: weighted, with replacement, seeded by the epoch."""
+        key = (j, epoch)
+        if key not in self._orders:
+            w = self.weights[j].numpy()
+            rng = np.random.default_rng([self.seed, 7919, j, epoch])
+            self._orders = {key: rng.choice(len(w), size=self.draws[j], p=w / w.sum())}  # one epoch cached
+        return self._orders[key]
 
     def __getitem__(self, key: int) -> dict[str, Any]:
         epoch, i = divmod(int(key), len(self))
         if i < len(self.main):
             return self.main[epoch * len(self.main) + i]
-        ds, slot, n = self._locate(i)
+        j, slot, n = self._locate(i)
+        ds = self.extras[j]
+        if self.weights[j] is not None:  # the frame chosen by weight, a key unique to this draw for its seed
+            return ds[(epoch * n + slot) * len(ds) + int(self.mined_order(j, epoch)[slot])]
         return ds[epoch * n + slot]  # the draw number across epochs: cycles the folder, new seed each time
 
 
-def parse_mix(mix: Sequence[dict] | None) -> list[tuple[Path, float]]:
-    """``data.mix`` entries ``{root: DIR, share: S}`` as (folder, share); shares in (0, 1), summing below 1."""
+@dataclass(frozen=True)
+class MixEntry:
+    """One ``data.mix`` folder: its share of every epoch, and whether its draws are mined (hard negatives)."""
+
+    root: Path
+    share: float
+    mine: bool = False
+
+
+def parse_mix(mix: Sequence[dict] | None) -> list[MixEntry]:
+    """``data.mix`` entries ``{root: DIR, share: S[, mine: true]}``; shares in (0, 1), summing below 1."""
     out = []
     for j, entry in enumerate(mix or []):
         where = f"data.mix[{j}]"
-        if not isinstance(entry, dict) or set(entry) - {"root", "share"} or "root" not in entry:
-            raise ValueError(f"{where}={entry!r}: must be {{root: DIR, share: S}}")
+        if not isinstance(entry, dict) or set(entry) - {"root", "share", "mine"} or "root" not in entry:
+            raise ValueError(f"{where}={entry!r}: must be {{root: DIR, share: S[, mine: true]}}")
         share = entry.get("share", 0.25)
         if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0 < share < 1:
             raise ValueError(f"{where}.share={share!r}: must be a number between 0 and 1 (exclusive)")
-        out.append((Path(entry["root"]), float(share)))
-    if out and sum(s for _, s in out) >= 1:
-        raise ValueError(f"data.mix: shares sum to {sum(s for _, s in out):g}; they must sum below 1 "
+        mine = entry.get("mine", False)
+        if not isinstance(mine, bool):
+            raise ValueError(f"{where}.mine={mine!r}: must be true or false")
+        out.append(MixEntry(Path(entry["root"]), float(share), mine))
+    if out and sum(e.share for e in out) >= 1:
+        raise ValueError(f"data.mix: shares sum to {sum(e.share for e in out):g}; they must sum below 1 "
                          "(the rest is the training split)")
     return out
+
+
+def refuse_needles(root: Path, key: str) -> None:
+    """Hard-negative mining is for needle-free frames: every mask of ``root`` must be empty."""
+    for fid, path in sorted(list_stems(root / MASK_DIR).items()):
+        if (read_png(path) > 0).any():
+            raise ValueError(f"{key}.mine=true: {path} has a needle; mining oversamples needle-free frames "
+                             "(hard negatives) only")
 
 
 def refuse_evaluation_only(root: Path, key: str, info: DatasetInfo | None) -> None:
@@ -263,7 +305,7 @@ class NeedleDataModule(pl.LightningDataModule):
         if self.splits is not None:
             return
         roots = [("data.root", self.root), ("data.test_root", self.test_root),
-                 *((f"data.mix[{j}].root", r) for j, (r, _) in enumerate(self.mix))]
+                 *((f"data.mix[{j}].root", e.root) for j, e in enumerate(self.mix))]
         for key, root in roots:
             if root is None:
                 continue
@@ -281,15 +323,19 @@ class NeedleDataModule(pl.LightningDataModule):
         if self.splits_out:
             save_splits(self.splits, self.splits_out, {"root": str(self.root), **self.split_args})
         aug = build_augmentation(self.augment_spec, seed=self.seed)
-        modes = {r: frame_modes(r) for r in filter(None, (self.root, self.test_root, *(r for r, _ in self.mix)))}
+        modes = {r: frame_modes(r) for r in filter(None, (self.root, self.test_root, *(e.root for e in self.mix)))}
         mk = lambda root, ids, a=None: NeedleDataset(root, ids, self.letterbox, a, self.normalisation, self.seed,
                                                      self.crop, modes[root])  # noqa: E731
         train = mk(self.root, self.splits["train"], aug)
         if self.mix:
-            empty = [f"data.mix[{j}].root={r}" for j, (r, _) in enumerate(self.mix) if not list_stems(r / IMAGE_DIR)]
+            empty = [f"data.mix[{j}].root={e.root}" for j, e in enumerate(self.mix) if not list_stems(e.root / IMAGE_DIR)]
             if empty:
                 raise ValueError(f"{empty[0]}: holds no frames to mix into training")
-            train = MixedDataset(train, [(mk(r, sorted(list_stems(r / IMAGE_DIR)), aug), s) for r, s in self.mix])
+            for j, e in enumerate(self.mix):
+                if e.mine:
+                    refuse_needles(e.root, f"data.mix[{j}]")
+            train = MixedDataset(train, [(mk(e.root, sorted(list_stems(e.root / IMAGE_DIR)), aug), e.share)
+                                         for e in self.mix], mined=[e.mine for e in self.mix], seed=self.seed)
         self.datasets = {
             "train": train,
             "val": mk(self.root, self.splits["val"]),

@@ -135,3 +135,56 @@ class RunSummary(Callback):
             else:
                 trainer.logger.log_hyperparams(self.hparams)
                 trainer.logger.log_metrics({k: v for k, v in final.items() if math.isfinite(v)})
+
+
+class HardNegativeMining(Callback):
+    """After each training epoch, re-weight the draws of every mined ``data.mix`` folder (needle-free frames)
+    by how much needle the model marks on them: weight ``floor + marked share of the frame``.
+
+    The frames are scored as validation sees them (no augmentation), by the generator in eval mode.
+    With ``floor`` 0.002 (about a 1-px-wide, 30-px needle at 128 x 128), a frame where the model marks
+    nothing keeps a weight of 1 in 1 + (marked share / floor). ``hard_negatives.json`` in the run folder
+    lists each epoch's most-marked frames.
+    """
+
+    def __init__(self, out: Path, floor: float = 0.002, threshold: float = 0.5, batch_size: int = 16, top: int = 10):
+        self.out, self.floor, self.threshold, self.batch_size, self.top = Path(out), floor, threshold, batch_size, top
+        self.history: list[dict] = []
+
+    @staticmethod
+    def mined(train_ds) -> list[int]:
+        return [j for j, w in enumerate(getattr(train_ds, "weights", [])) if w is not None]
+
+    def on_train_epoch_end(self, trainer: pl.Trainer, module: pl.LightningModule) -> None:
+        import torch
+
+        from ..data.datamodule import NeedleDataset
+
+        train_ds = trainer.datamodule.datasets["train"]
+        record = {"epoch": int(trainer.current_epoch), "folders": []}
+        was_training = module.generator.training
+        module.generator.eval()
+        try:
+            for j in self.mined(train_ds):
+                src = train_ds.extras[j]
+                plain = NeedleDataset(src.root, src.ids, src.letterbox, None, src.normalisation, src.seed, src.crop)
+                marked = []
+                with torch.no_grad():
+                    for start in range(0, len(plain), self.batch_size):
+                        x = torch.stack([plain[i]["image"] for i in range(start, min(start + self.batch_size,
+                                                                                       len(plain)))])
+                        prob = torch.sigmoid(module.generator(x.to(module.device)))
+                        marked.append((prob > self.threshold).double().mean(dim=(1, 2, 3)).cpu())
+                area = torch.cat(marked)
+                train_ds.weights[j].copy_(self.floor + area)  # in place: the shared tensor the workers read
+                order = torch.argsort(area, descending=True)[: self.top]
+                record["folders"].append({"root": str(src.root), "frames": len(area),
+                                          "mean_marked_share": float(area.mean()),
+                                          "frames_marked": int((area > 0).sum()),
+                                          "top": [{"id": src.ids[int(i)], "marked_share": float(area[i])} for i in order]})
+        finally:
+            module.generator.train(was_training)
+        if trainer.is_global_zero:
+            self.history.append(record)
+            write_json(self.out / "hard_negatives.json", {"floor": self.floor, "threshold": self.threshold,
+                                                          "epochs": self.history})

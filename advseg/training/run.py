@@ -28,11 +28,11 @@ from ..data.splits import save_splits
 from ..jsonio import read_json_or_none, write_json
 from ..models import check_input_size
 from ..sim import SimConfig, simulate_spec
-from .callbacks import PhaseBest, RunSummary
+from .callbacks import HardNegativeMining, PhaseBest, RunSummary
 from .lock import check_free, run_folder_lock
-from .progress import EpochProgress
 from .meta import git_commit, hardware, package_versions
 from .module import AdvSegModule, load_generator_weights
+from .progress import EpochProgress
 from .validate import protected_differences, untrusted_targets, validate_train_config
 
 log = logging.getLogger(__name__)
@@ -262,6 +262,8 @@ def train(cfg: DictConfig, overrides: list[str] | None = None, extra_callbacks: 
     module.configure_optimizers()  # a bad optimiser or scheduler is refused here, before the run folder is written
     if cfg.get("init_ckpt"):
         load_generator_weights(module, cfg.init_ckpt)
+    if HardNegativeMining.mined(dm.datasets["train"]):
+        extra_callbacks = [*(extra_callbacks or []), HardNegativeMining(out)]
     trainer = build_trainer(cfg, module, out, extra_callbacks)
 
     # Everything is consistent: now the run folder is written, by this process alone (.lock).
