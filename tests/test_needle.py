@@ -306,5 +306,29 @@ def test_shape_check_rejects_a_curved_band_and_other_shapes():
     steep = check_needle_shape(_line_mask(85), img, spacing=(0.1, 0.1))
     assert any("insertion range" in r for r in steep.reasons)
     two = _line_mask(25, centre=(60, 150)) | _line_mask(25, centre=(150, 150))
-    assert check_needle_shape(two, img, spacing=(0.1, 0.1)).reasons == ["2 parts (needs exactly one)"]
+    res = check_needle_shape(two, img, spacing=(0.1, 0.1))
+    assert res.reasons == ["1 part(s) off the needle's line (needs one needle alone)"] and res.failed == ["parts"]
     assert not check_needle_shape(np.zeros((200, 300), bool), img).ok
+
+
+def test_shape_check_judges_the_collinear_pieces_of_a_broken_shaft_as_one_needle():
+    """A model often breaks a faint shaft into pieces along its line: needle determination joins them,
+    and so does the gate; gaps over half the length do not pass."""
+    from advseg.needle.shape import check_needle_shape
+
+    img, whole = _layered(0), _line_mask(25)
+    rows, cols = np.nonzero(whole)
+    t = (cols - cols.min()) / (cols.max() - cols.min())  # position along the shaft, 0..1
+    broken = whole.copy()
+    for a, b in ((0.2, 0.3), (0.55, 0.62)):  # two gaps, 17 % of the length
+        broken[rows[(t >= a) & (t < b)], cols[(t >= a) & (t < b)]] = False
+    res = check_needle_shape(broken, img, spacing=(0.1, 0.1))
+    assert res.ok, res.reasons
+    assert res.n_parts == 3 and res.gap_share == pytest.approx(0.17, abs=0.04)
+    assert res.length_mm == pytest.approx(check_needle_shape(whole, img, spacing=(0.1, 0.1)).length_mm, abs=0.3)
+    sparse = np.zeros_like(whole)
+    for a in (0.0, 0.3, 0.6, 0.91):  # four pieces, 9 % of the length each: 64 % gaps
+        sel = (t >= a) & (t <= a + 0.09)
+        sparse[rows[sel], cols[sel]] = True
+    res = check_needle_shape(sparse, img, spacing=(0.1, 0.1))
+    assert res.failed == ["gaps"] and res.n_parts == 4 and res.gap_share == pytest.approx(0.64, abs=0.05)

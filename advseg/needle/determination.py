@@ -53,14 +53,18 @@ class DetectedNeedle:
     n_parts: int
 
 
-def find_needle(mask: np.ndarray, spacing: tuple[float, float] = (1.0, 1.0), cfg: DetectionConfig | None = None) -> DetectedNeedle | None:
-    """Fit the needle in a boolean mask; ``None`` when there is no needle (empty or only noise)."""
-    cfg = cfg or DetectionConfig()
+def needle_parts(mask: np.ndarray, spacing: tuple[float, float], cfg: DetectionConfig) -> tuple[list[dict], list[dict]]:
+    """The connected parts of a mask that form the needle, and the others (noise parts are dropped).
+
+    The largest part (by its rotated bounding box) seeds the needle; a part whose centroid lies within
+    ``cfg.slope_tol_deg`` of the line fitted to the parts so far joins it, until none does (a shaft the
+    model broke into collinear pieces is one needle). Each part: ``pts`` (x, z mm), ``rc`` (rows, cols).
+    """
     m = np.ascontiguousarray(mask, dtype=np.uint8)
     if m.ndim != 2:
         raise ValueError(f"mask must be 2-D, got shape {mask.shape}")
     if not m.any():
-        return None
+        return [], []
     # Components are labelled inside the mask's bounding box only (the same components, a fraction
     # of the pixels on a full-resolution frame); ox, oy put them back into frame coordinates.
     ox, oy, bw_all, bh_all = cv2.boundingRect(m)
@@ -79,7 +83,7 @@ def find_needle(mask: np.ndarray, spacing: tuple[float, float] = (1.0, 1.0), cfg
         parts.append({"pts": pts, "rc": (rows, cols), "rect_area": (w + 1) * (h + 1) * sx * sy,
                       "centroid": pts.mean(axis=0)})
     if not parts:
-        return None
+        return [], []
     parts.sort(key=lambda p: -p["rect_area"])
     kept, rest = [parts[0]], parts[1:]
     changed = True
@@ -97,6 +101,17 @@ def find_needle(mask: np.ndarray, spacing: tuple[float, float] = (1.0, 1.0), cfg
             else:
                 still.append(p)
         rest = still
+    return kept, rest
+
+
+def find_needle(mask: np.ndarray, spacing: tuple[float, float] = (1.0, 1.0), cfg: DetectionConfig | None = None) -> DetectedNeedle | None:
+    """Fit the needle in a boolean mask; ``None`` when there is no needle (empty or only noise)."""
+    cfg = cfg or DetectionConfig()
+    m = np.ascontiguousarray(mask, dtype=np.uint8)
+    kept, _ = needle_parts(m, spacing, cfg)
+    if not kept:
+        return None
+    sy, sx = spacing
     pts = np.concatenate([p["pts"] for p in kept])
     c, d = fit_line(pts)
     t = (pts - c) @ d
