@@ -86,6 +86,7 @@ def test_corrupt_or_mismatched_export_is_refused(exports, tmp_path):
         Segmenter.from_model(tmp_path / "nowhere" / "model.onnx")
 
 
+@pytest.mark.slow
 def test_eval_and_export_cli_accept_exports(exports, sim_dataset, tmp_path):
     ckpt, paths = exports
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "eval.py"), f"model={paths['onnx']}",

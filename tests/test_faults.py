@@ -56,6 +56,7 @@ def test_mistyped_data_folder_is_not_simulated(tmp_path):
     assert not typo.exists()
 
 
+@pytest.mark.slow
 def test_reposition_without_a_model_names_the_demo_checkpoint_and_writes_nothing(tmp_path):
     """The robot loop segments with a network by default; with no model anywhere it says which, and how to get one."""
     missing = tmp_path / "nowhere" / "best.ckpt"
@@ -76,6 +77,7 @@ def test_reposition_without_a_model_names_the_demo_checkpoint_and_writes_nothing
     assert [p.name for p in out.iterdir()] == ["table2.md"] and (out / "table2.md").read_text() == "an earlier table\n"
 
 
+@pytest.mark.slow
 def test_a_simulated_folder_made_with_other_settings_is_refused_unchanged(tmp_path):
     """data=sim re-uses a folder by name; one simulated with other sim.* settings is named, not trained on."""
     from advseg.sim import SimConfig, simulate_dataset
@@ -92,6 +94,7 @@ def test_a_simulated_folder_made_with_other_settings_is_refused_unchanged(tmp_pa
     assert checksums(root) == before and not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
 def test_folder_without_dataset_json_says_how_to_write_one(tmp_path):
     root = tmp_path / "mine"
     (root / "images").mkdir(parents=True)
@@ -107,6 +110,7 @@ def test_folder_without_dataset_json_says_how_to_write_one(tmp_path):
 
 
 # -- resumes ----------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_resume_with_a_conflicting_override_leaves_the_run_byte_identical(tiny_run):
     before = checksums(tiny_run)
     last = tiny_run / "checkpoints" / "last.ckpt"
@@ -155,6 +159,7 @@ def test_nonsense_settings_are_refused_naming_the_key(override, key):
         validate_train_config(cfg)
 
 
+@pytest.mark.slow
 def test_nonsense_setting_on_the_command_line_exits_2_before_any_work(tmp_path):
     proc = run("train", "experiment=quickstart", "data.image_size=[64]", f"paths.output_dir={tmp_path / 'r'}")
     assert_one_line(proc, "data.image_size=[64]")
@@ -185,6 +190,7 @@ class _RunsCode:
 MARKER = Path("/tmp/advseg_pwned_marker")
 
 
+@pytest.mark.slow
 def test_bad_checkpoints_are_one_line_and_a_crafted_pickle_runs_nothing(tiny_run, sim_dataset, tmp_path):
     good = tiny_run / "checkpoints" / "best.ckpt"
     MARKER.unlink(missing_ok=True)
@@ -213,6 +219,7 @@ def test_bad_checkpoints_are_one_line_and_a_crafted_pickle_runs_nothing(tiny_run
 
 
 # -- other verbs --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_bad_storage_urls_are_one_line(tmp_path):
     for url in ("notaurl", f"sqlite:///{tmp_path}/no/such/dir/x.db"):
         proc = run("tune", "experiment=quickstart", f"storage={url}", f"paths.output_dir={tmp_path / 't'}")
@@ -303,6 +310,7 @@ def test_last_batch_of_one_is_dropped_in_training(sim_dataset):
     assert dm.train_dataloader().drop_last and len(dm.train_dataloader()) == 1
 
 
+@pytest.mark.slow
 def test_scoring_a_model_on_its_own_training_folder_is_refused(tiny_run, sim_dataset, tmp_path):
     out = tmp_path / "ev"
     best = tiny_run / "checkpoints" / "best.ckpt"
@@ -386,6 +394,7 @@ def test_dataset_errors_name_the_file():
 
 
 # -- predict.py keeps or removes its outputs as one --------------------------------------------
+@pytest.mark.slow
 def test_predict_refuses_a_frame_size_change_and_leaves_the_folder_as_it_was(tmp_path, tiny_run, sim_dataset):
     """A folder whose frames change size mid-stream: one line naming the frame, exit 2, no partial files."""
     import cv2
@@ -456,6 +465,7 @@ def test_one_run_folder_has_one_writer_and_a_stale_lock_is_taken_over(tmp_path, 
      "'u net: dice' and 'U-Net Dice' both map to the run folder 'u_net_dice'"),
     ("runs: [{name: A, experiment: unet_dice}]\nseeds: zero\n", "'seeds' must be a non-empty list"),
 ])
+@pytest.mark.slow
 def test_a_bad_suite_file_is_one_line_and_trains_nothing(tmp_path, text, culprit):
     suite = tmp_path / "suite.yaml"
     suite.write_text(text)
@@ -465,6 +475,7 @@ def test_a_bad_suite_file_is_one_line_and_trains_nothing(tmp_path, text, culprit
     assert not out.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key", ["generator.encoder_weights", "loss.terms.contextual.vgg_weights"])
 def test_a_crafted_pickle_as_weights_file_runs_nothing(tmp_path, sim_dataset, key):
     MARKER.unlink(missing_ok=True)
@@ -478,6 +489,7 @@ def test_a_crafted_pickle_as_weights_file_runs_nothing(tmp_path, sim_dataset, ke
     assert not MARKER.exists() and not (out / "config.yaml").exists()
 
 
+@pytest.mark.slow
 def test_training_inputs_of_the_wrong_shape_are_one_line(tmp_path, sim_dataset):
     """A splits file holding a list, a logger whose package is missing: one line each, exit 2, nothing trained."""
     splits = tmp_path / "splits.json"
@@ -530,6 +542,7 @@ def test_scoring_on_a_mixed_in_training_folder_is_refused(tmp_path):
     refuse_training_frames(ckpt, other, "all", False)
 
 
+@pytest.mark.slow
 def test_selftrain_bad_input_is_one_line_and_writes_nothing(tiny_run, sim_dataset, tmp_path):
     """An evaluation-only frames folder, a missing spacing, a bad share: one line naming it, exit 2, no output."""
     ref = tmp_path / "ref"
@@ -552,6 +565,7 @@ def test_selftrain_bad_input_is_one_line_and_writes_nothing(tiny_run, sim_datase
     ("scheduler=cosine +scheduler.supervised.step_sizee=3", "unexpected keyword argument 'step_sizee'"),
     ("optim.discriminator._target_=torch.nn.Linear", "optim.discriminator._target_=torch.nn.Linear"),
 ])
+@pytest.mark.slow
 def test_a_bad_optimiser_or_scheduler_is_refused_before_the_run_folder_is_written(sim_dataset, tmp_path, bad, needle):
     out = tmp_path / "run"
     proc = run("train", *tiny_train_overrides(out, sim_dataset), "debug=fast", "logger=none", *bad.split())

@@ -24,6 +24,7 @@ def two_runs(sim_dataset, tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_gradcam_grid_for_unetplusplus_and_deeplabv3plus(two_runs, sim_dataset, tmp_path):
     ckpts = ",".join(str(p) for p in two_runs.values())
     cfg = compose_cfg("gradcam", [f"ckpts=[{ckpts}]", f"data.root={sim_dataset}", f"paths.output_dir={tmp_path}",
@@ -64,6 +65,7 @@ def test_frames_without_prediction_are_reported(two_runs, sim_dataset, tmp_path)
     assert len(s["no_prediction"]) == 2 and s["per_checkpoint"][next(iter(s["per_checkpoint"]))]["n_frames_with_prediction"] == 0
 
 
+@pytest.mark.slow
 def test_ablation_suite_scores_phase_two_skips_by_run_key_and_reruns_a_changed_row(sim_dataset, tmp_path):
     adv = list(TINY_ADV)
     suite = tiny_suite(tmp_path, sim_dataset)

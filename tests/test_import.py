@@ -205,6 +205,7 @@ def test_rle_decoding_both_encodings():
     assert np.array_equal(rle_decode(_rle_string(counts), 13, 17), m)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["cvat_xml", "coco_json", "labelme"])
 def test_annotation_formats_round_trip(tmp_path, recording, fmt):
     frames, masks, rows, spacing = recording
@@ -285,6 +286,7 @@ def test_unannotated_frames_skip_or_negative(tmp_path, recording):
     assert len(neg_rows) == len(frames) and not any(m.any() for m in neg[2:]) and neg[0].any()
 
 
+@pytest.mark.slow
 def test_malformed_inputs_are_named_and_nothing_is_written(tmp_path, recording):
     frames, masks, rows, spacing = recording
     good = _write_dicom(tmp_path / "good.dcm", frames, spacing).read_bytes()
@@ -430,6 +432,7 @@ def _coco(names, segmentation) -> dict:
     ("lines_csv", lambda n: f"id,x0,y0,x1,y1,width_px\n{Path(n[0]).stem},10,10,80,60,-3\n", "must be finite and > 0"),
     ("lines_csv", lambda n: f"id,x0,y0,x1,y1,width_px\n{Path(n[0]).stem},10,10,inf,60,3\n", "not a finite pixel"),
 ])
+@pytest.mark.slow
 def test_annotations_that_would_invent_or_erase_a_mask_are_named_and_nothing_is_written(tmp_path, recording, fmt,
                                                                                          make, culprit):
     frames, _, _, _ = recording

@@ -45,6 +45,7 @@ def _max_overlap(intervals: list[tuple[float, float]]) -> int:
     return best
 
 
+@pytest.mark.slow
 def test_suite_as_six_jobs_two_at_a_time_one_killed_and_resubmitted(sim_dataset, tmp_path):
     path = _suite(tmp_path, sim_dataset)
     seq_over = [f"suite={path}", f"paths.output_dir={tmp_path / 'seq'}"]
@@ -100,6 +101,7 @@ def test_suite_as_six_jobs_two_at_a_time_one_killed_and_resubmitted(sim_dataset,
                 assert par[method][key] == value, (method, key)
 
 
+@pytest.mark.slow
 def test_two_worker_jobs_share_one_journal_study(sim_dataset, tmp_path):
     out = tmp_path / "study"
     train = [o for o in tiny_train_overrides(out / "unused", sim_dataset) if not o.startswith("paths.output_dir")]

@@ -139,6 +139,7 @@ def test_experiment_presets_compose(preset, tmp_path):
         assert cfg.phases.adversarial_epochs == 0  # the baselines of Table I are phase 1 only
 
 
+@pytest.mark.slow
 def test_ddp_code_path_with_two_cpu_processes(sim_dataset, tmp_path):
     out = tmp_path / "ddp"
     train(make_cfg(out, sim_dataset, "debug=fast", "trainer=ddp_cpu", "trainer.enable_progress_bar=false"))
@@ -170,6 +171,7 @@ def test_validation_loss_is_computed_when_monitored(sim_dataset, tmp_path):
         m["best_per_phase"]["adversarial"]["value"])
 
 
+@pytest.mark.slow
 def test_each_epoch_prints_one_progress_line_into_a_non_terminal_log(sim_dataset, tmp_path):
     """stdout redirected to a file (no terminal): one readable line per epoch there and in train.log."""
     import re
@@ -208,6 +210,7 @@ def test_time_left_uses_each_phases_own_epoch_time():
     assert clock(0) == "0:00" and clock(125.4) == "2:05" and clock(3725) == "1:02:05"
 
 
+@pytest.mark.slow
 def test_hard_negative_mining_scores_the_mined_frames_after_every_epoch(sim_dataset, tmp_path):
     """data.mix mine=true: after each epoch the generator's marked share on every needle-free frame is
     measured (hard_negatives.json); the last record equals the saved model's own marked shares."""

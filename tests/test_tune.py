@@ -32,6 +32,7 @@ def _rows(out):
     return list(csv.DictReader((out / "trials.csv").open()))
 
 
+@pytest.mark.slow
 def test_study_completes_and_resumes(sim_dataset, tmp_path):
     out = tmp_path / "study"
     r = run_tune(out, sim_dataset, "n_trials=3")
@@ -53,6 +54,7 @@ def test_study_completes_and_resumes(sim_dataset, tmp_path):
     assert (run / "metrics.json").exists() and (run / "config.yaml").exists()
 
 
+@pytest.mark.slow
 def test_a_failing_trial_is_recorded_and_the_study_goes_on(sim_dataset, tmp_path, monkeypatch):
     original = AdvSegModule.training_step
 
@@ -71,6 +73,7 @@ def test_a_failing_trial_is_recorded_and_the_study_goes_on(sim_dataset, tmp_path
     assert r["states"]["FAIL"] == 1
 
 
+@pytest.mark.slow
 def test_pruning_callback_reports_every_epoch(sim_dataset, tmp_path):
     out = tmp_path / "pruned"
     run_tune(out, sim_dataset, "n_trials=3", "pruner.name=median", "pruner.n_startup_trials=1",
@@ -117,6 +120,7 @@ def _check_budget(study, budget):
     assert len({t.user_attrs["run_dir"] for t in counted}) == budget
 
 
+@pytest.mark.slow
 def test_two_workers_share_a_sqlite_study(sim_dataset, tmp_path):
     out = tmp_path / "sqlite"
     out.mkdir()
@@ -164,6 +168,7 @@ def postgres():
         shutil.rmtree(base, ignore_errors=True)
 
 
+@pytest.mark.slow
 def test_two_workers_share_a_postgresql_study(sim_dataset, tmp_path, postgres):
     out = tmp_path / "pg"
     out.mkdir()
