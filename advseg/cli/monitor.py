@@ -54,11 +54,8 @@ def run_monitor(cfg: DictConfig) -> dict:
             return segmenter.predict(image).mask
 
     frames = _frames_from_sim(cfg) if cfg.source == "sim" else _frames_from_folder(cfg)
-    try:
-        rows = monitor_frames(frames, MonitorConfig(**to_dict(cfg.misalignment)), DetectionConfig(**to_dict(cfg.needle)),
-                              segment)
-    except ValueError as e:
-        raise ValueError(f"{cfg.get('folder') if cfg.source != 'sim' else 'source=sim'}: {e}") from None
+    rows = monitor_frames(frames, MonitorConfig(**to_dict(cfg.misalignment)), DetectionConfig(**to_dict(cfg.needle)),
+                          segment, "source=sim" if cfg.source == "sim" else str(cfg.get("folder")))
     with (out / "monitor.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
         w.writeheader()

@@ -82,9 +82,10 @@ Frame = tuple[tuple[float, float], np.ndarray, "np.ndarray | None", dict]  # spa
 
 
 def monitor_frames(frames: Iterable[Frame], cfg: MonitorConfig, needle_cfg: DetectionConfig,
-                   segment: Callable[[np.ndarray], np.ndarray] | None = None) -> list[dict]:
+                   segment: Callable[[np.ndarray], np.ndarray] | None = None, source: str = "frames") -> list[dict]:
     """One row per frame (length, reference, deviation, flag, the frame's own columns); the first frame's
-    spacing is the monitor's. ``segment`` (image -> mask) replaces the frames' own masks."""
+    spacing is the monitor's. ``segment`` (image -> mask) replaces the frames' own masks; ``source``
+    names where the frames come from in error messages."""
     mon, rows = None, []
     for spacing, image, mask, info in frames:
         if mon is None:
@@ -92,12 +93,12 @@ def monitor_frames(frames: Iterable[Frame], cfg: MonitorConfig, needle_cfg: Dete
         if segment is not None:
             mask = segment(image)
         elif mask is None:
-            raise ValueError(f"frame {info.get('id')} has no mask; pass ckpt_path= to segment the frames")
+            raise ValueError(f"{source}: frame {info.get('id')} has no mask; pass ckpt_path= to segment the frames")
         st = mon.update(mask)
         rows.append({"frame": st.frame, "length_mm": st.length_mm, "reference_mm": st.reference_mm,
                      "deviation": st.deviation, "misaligned": int(st.misaligned), **info})
     if not rows:
-        raise ValueError("no frames to monitor")
+        raise ValueError(f"{source}: no frames to monitor")
     return rows
 
 
