@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 export NO_ALBUMENTATIONS_UPDATE := 1
 export PYTHONHASHSEED := 0
 
-.PHONY: demo test test-slow bench install clean
+.PHONY: demo test test-slow bench bench-domain install clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -28,11 +28,23 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow || test $$? -eq 5  # exit 5 would mean no test is marked slow
 
+# Timings (about 1 h on 2 cores, then bench_demo's three whole demos); each script rewrites its whole
+# benchmarks/<name>.md and .json, keeping the "## Commentary" section.
 bench: $(STAMP)
 	$(PY) scripts/bench_data.py
+	$(PY) scripts/bench_pipeline.py
 	$(PY) scripts/bench_train.py
+	$(PY) scripts/bench_infer.py --threads 2 --repeats 5
+	$(PY) scripts/bench_overhead.py
+	$(PY) scripts/bench_predict.py --repeats 2
+	$(PY) scripts/bench_tune.py
 	$(PY) scripts/bench_demo.py
-	$(PY) scripts/bench_predict.py
+
+# Experiments that train models (hours on 2 cores; finished runs under outputs/ are reused).
+bench-domain: $(STAMP)
+	$(PY) scripts/bench_domain.py
+	$(PY) scripts/bench_fewshot.py
+	$(PY) scripts/bench_realism.py
 
 clean:
 	rm -rf outputs .pytest_cache

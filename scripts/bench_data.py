@@ -10,7 +10,6 @@ PNGs. Results go to benchmarks/data.md (linked from the README) and benchmarks/d
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import tempfile
@@ -27,6 +26,7 @@ from advseg.data.augment import build_augmentation  # noqa: E402
 from advseg.data.datamodule import NeedleDataset  # noqa: E402
 from advseg.data.format import IMAGE_DIR, MASK_DIR, list_stems, read_png  # noqa: E402
 from advseg.data.letterbox import Letterbox  # noqa: E402
+from advseg.report.benchmark import produced_by, provenance, write_report  # noqa: E402
 from advseg.sim import (  # noqa: E402
     Renderer,
     SimConfig,
@@ -91,8 +91,8 @@ def main() -> None:
     ap.add_argument("--out", default=str(ROOT / "benchmarks"))
     args = ap.parse_args()
     torch.set_num_threads(1)
-    res: dict = {"machine": {"cpu": platform.processor() or platform.machine(), "cores_used": 1,
-                             "python": platform.python_version(), "torch": torch.__version__}}
+    res: dict = {**provenance("scripts/bench_data.py", threads=1), "python": platform.python_version(),
+                 "torch": torch.__version__}
     sims = {}
     for size in ((256, 256), (657, 671)):
         for name, planner in (("insertion", plan_insertion), ("transverse", plan_transverse)):
@@ -107,10 +107,7 @@ def main() -> None:
             key = f"native{native[0]}x{native[1]}_net{net[0]}x{net[1]}"
             res[f"loader_samples_per_s_{key}"] = rates
             res[f"aug_cost_ratio_{key}"] = rates["plain_png_read"] / rates["pipeline_paper_aug"]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "data.json").write_text(json.dumps(res, indent=2))
-    lines = ["# Data benchmarks", "", f"Machine: {res['machine']}, one thread. Produced by `python scripts/bench_data.py`.", "",
+    lines = ["# Data benchmarks", "", f"{produced_by(res)} Python {res['python']}, torch {res['torch']}.", "",
              "## Simulator (frames/s, one process)", "", "| size and mode | frames/s | target |", "|---|---|---|"]
     for k, v in sims.items():
         target = ">= 50" if k.startswith("256") else ">= 5"
@@ -123,7 +120,7 @@ def main() -> None:
             lines.append(f"| {name} | {v:.0f} | {base / v:.2f}x |")
         lines.append("")
         lines.append(f"Paper augmentation cost: {res['aug_cost_ratio_' + tag]:.2f}x a plain PNG read (target <= 2x).")
-    (out / "data.md").write_text("\n".join(lines) + "\n")
+    write_report(Path(args.out), "data", "\n".join(lines), res)
     print("\n".join(lines))
 
 

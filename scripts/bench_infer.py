@@ -158,7 +158,7 @@ def main() -> None:
     if args.device == "cuda" and not torch.cuda.is_available():
         raise SystemExit("--device cuda: no CUDA device")
     from advseg.models import build_generator
-    from advseg.training.meta import describe_hardware, git_commit, hardware
+    from advseg.report.benchmark import produced_by, provenance, write_report
 
     nets = NETS[:1] if args.quick else NETS
     repeats = 5 if args.quick else args.repeats
@@ -180,17 +180,10 @@ def main() -> None:
                     rows.append({"net": f"{arch}/{enc}@{size}", "threads": threads, "backend": name,
                                  "latency_ms": 1000 * lat, "throughput_fps": thr, **agree[name]})
                     print(json.dumps(rows[-1]), flush=True)
-    report = {"rows": rows, "commit": git_commit(), "hardware": hardware(), "torch": torch.__version__,
-              "device": args.device}
-    args.out.mkdir(parents=True, exist_ok=True)
+    report = {**provenance("scripts/bench_infer.py"), "rows": rows, "torch": torch.__version__, "device": args.device}
     stem = "inference" if args.device == "cpu" else "inference_cuda"
-    (args.out / f"{stem}.json").write_text(json.dumps(report, indent=1))
-    card = ", ".join(report["hardware"].get("gpus", [])) if args.device == "cuda" else "no GPU"
-    flags = " ".join(a for a in sys.argv[1:] if a != "--out")
     lines = [f"# Inference backends on {args.device.upper()}", "",
-             f"Produced by `python scripts/bench_infer.py {flags}".rstrip() + f"` at commit `{report['commit']}`; "
-             f"CPU: {describe_hardware(report['hardware'])}; torch {torch.__version__}, {card}. Threads per row as "
-             "listed. Random weights; agreement with eager on simulated frames (probability difference, IoU of the "
+             f"{produced_by(report)} Torch {torch.__version__}. Threads per row as listed. Random weights; agreement with eager on simulated frames (probability difference, IoU of the "
              "masks at 0.5). `openvino-fp16` computes in bf16 where the CPU has AVX-512 BF16 or AMX, in fp32 "
              "elsewhere; `onnxruntime-int8` is static int8 (QDQ, per-channel), calibrated on simulated frames, fastest "
              "where the CPU has VNNI.", "",
@@ -202,7 +195,7 @@ def main() -> None:
                      f"{eager['latency_ms'] / r['latency_ms']:.2f}x | {r['max_abs_prob_diff']:.1e} | {r['mask_iou']:.4f} |")
     lines += ["", "Target (issue #13): the best CPU backend at least 2x faster than eager at batch 1, mask IoU >= 0.99 "
               "against eager for fp32."]
-    (args.out / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    write_report(args.out, stem, "\n".join(lines), report)
     print("\n".join(lines))
 
 

@@ -163,7 +163,7 @@ def main() -> None:
 
     sys.path.insert(0, str(ROOT))
     from advseg.config import compose_config, to_dict
-    from advseg.training.meta import git_commit, hardware
+    from advseg.report.benchmark import produced_by, provenance, write_report
     from advseg.training.run import ensure_data
 
     work = Path(tempfile.mkdtemp(prefix="bench_overhead_"))
@@ -178,8 +178,8 @@ def main() -> None:
         print(f"rep {rep}: train.py {times['train.py'][-1]:.1f} s, bare {times['bare'][-1]:.1f} s", flush=True)
     med = {k: statistics.median(v) for k, v in times.items()}
     ratio = med["train.py"] / med["bare"]
-    report = {"times_s": times, "median_s": med, "ratio": ratio, "target": 1.05, "commit": git_commit(),
-              "hardware": hardware(), "epochs": {"supervised": args.supervised, "adversarial": args.adversarial},
+    report = {**provenance("scripts/bench_overhead.py"), "times_s": times, "median_s": med, "ratio": ratio,
+              "target": 1.05, "epochs": {"supervised": args.supervised, "adversarial": args.adversarial},
               "train_seconds_in_metrics": [json.loads((work / f"train{r}" / "metrics.json").read_text())["train_seconds"]
                                            for r in range(args.reps)]}
     if not args.no_profile:
@@ -187,13 +187,9 @@ def main() -> None:
         timed([py, "-m", "cProfile", "-o", str(prof), "scripts/train.py", *overrides(args, work / "profiled")])
         total, buckets = profile_buckets(prof)
         report["profile"] = {"total_s": total, "buckets": dict(buckets)}
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "overhead.json").write_text(json.dumps(report, indent=1))
     lines = [
         "# Framework overhead, end to end (train.py vs a bare PyTorch script)", "",
-        f"Produced by `python scripts/bench_overhead.py --supervised {args.supervised} --adversarial {args.adversarial} "
-        f"--reps {args.reps}` at commit `{report['commit']}`; {report['hardware'].get('processor')}, "
-        f"{report['hardware'].get('cpu_threads')} threads, no GPU.", "",
+        produced_by(report), "",
         "Each command is timed from launch to exit in its own process (imports, config, data module, model, both "
         "phases, validation every epoch, checkpoints), alternated over the same simulated dataset (simulated "
         "beforehand, in neither timing). The bare script uses the same data module, generator, discriminator, "
@@ -208,7 +204,7 @@ def main() -> None:
         for label, sec in report["profile"]["buckets"].items():
             lines.append(f"| {label} | {sec:.2f} | {100 * sec / report['profile']['total_s']:.1f} % |")
         lines.append(f"| whole command | {report['profile']['total_s']:.2f} | 100 % |")
-    (args.out / "overhead.md").write_text("\n".join(lines) + "\n")
+    write_report(args.out, "overhead", "\n".join(lines), report)
     print("\n".join(lines))
 
 

@@ -12,8 +12,6 @@ the model's own prediction is used.
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import time
 from pathlib import Path
 
@@ -25,6 +23,7 @@ from advseg.data.letterbox import Letterbox
 from advseg.inference import Segmenter
 from advseg.models import build_generator
 from advseg.needle import MisalignmentMonitor, find_needle
+from advseg.report.benchmark import produced_by, provenance, write_report
 from advseg.sim import Renderer, SimConfig, plan_insertion, render_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -87,15 +86,11 @@ def main() -> None:
     else:
         torch.manual_seed(0)
         seg = Segmenter(build_generator("unet", "resnet18"), Letterbox((args.net_size, args.net_size), 32))
-    res = {"machine": platform.processor() or platform.machine(), "threads": 1, "ckpt": args.ckpt,
+    res = {**provenance("scripts/bench_pipeline.py", threads=1), "threads": 1, "ckpt": args.ckpt,
            "network": "checkpoint" if args.ckpt else f"unet/resnet18 (random weights) at {args.net_size}"}
     for size in ((657, 671), (256, 256)):
         res[f"{size[0]}x{size[1]}"] = bench(size, args.frames, seg, use_pred=bool(args.ckpt))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "pipeline.json").write_text(json.dumps(res, indent=2))
-    lines = ["# Frame-pipeline benchmark", "", f"One CPU thread ({res['machine']}); network: {res['network']}. "
-             "Produced by `python scripts/bench_pipeline.py`.", "",
+    lines = ["# Frame-pipeline benchmark", "", f"One CPU thread; network: {res['network']}. {produced_by(res)}", "",
              "| native frame | determination + monitor (ms) | network forward (ms) | whole pipeline (ms) | pipeline / network |",
              "|---|---|---|---|---|"]
     for k in ("657x671", "256x256"):
@@ -103,7 +98,7 @@ def main() -> None:
         lines.append(f"| {k} | {r['determination_monitor_ms']:.2f} | {r['network_ms']:.1f} | {r['pipeline_ms']:.1f} | "
                      f"{r['pipeline_over_network']:.3f} |")
     lines += ["", "Targets: determination + monitor <= 3 ms per native frame; whole pipeline <= 1.1x the network forward."]
-    (out / "pipeline.md").write_text("\n".join(lines) + "\n")
+    write_report(Path(args.out), "pipeline", "\n".join(lines), res)
     print("\n".join(lines))
 
 

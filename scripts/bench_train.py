@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
-import platform
 import time
 from contextlib import nullcontext
 from pathlib import Path
@@ -28,6 +26,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from advseg.losses import discriminator_loss, generator_adversarial_loss
 from advseg.models import build_generator
+from advseg.report.benchmark import produced_by, provenance, write_report
 from advseg.training.module import AdvSegModule
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -219,8 +218,8 @@ def main() -> None:
     batch = {"image": torch.rand(args.batch, 1, args.size, args.size),
              "mask": (torch.rand(args.batch, 1, args.size, args.size) > 0.97).float()}
     cfg = module_config(args.arch, args.encoder, phase1=1, phase2=1)
-    res: dict = {"device": dev, "device_name": torch.cuda.get_device_name(0) if dev == "cuda" else platform.processor()
-                 or platform.machine(), "torch_threads": torch.get_num_threads(), "precision": args.precision,
+    res: dict = {**provenance("scripts/bench_train.py"), "device": dev, "torch_threads": torch.get_num_threads(),
+                 "precision": args.precision,
                  "channels_last": args.channels_last, "torch": torch.__version__, "overhead": {}}
     skip = min(3, args.steps - 1)
     for phase in ("supervised", "adversarial"):
@@ -239,14 +238,10 @@ def main() -> None:
     res["latency_ms_unetplusplus_resnet34_b1"] = latency_ms("unetplusplus", "resnet34", args.latency_size, dev,
                                                             args.precision, args.channels_last, 30 if dev == "cuda" else 8)
     res["latency_size"] = args.latency_size
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     stem = f"train_{dev}{args.tag}"
-    (out / f"{stem}.json").write_text(json.dumps(res, indent=2))
     lines = [f"# Training benchmarks ({dev}{args.tag})", "",
-             f"Device: {res['device_name']}; torch {res['torch']}, {res['torch_threads']} threads, precision "
-             f"{args.precision}, channels_last {args.channels_last}. Produced by `python scripts/bench_train.py "
-             f"--device {dev}`.", "",
+             f"{produced_by(res)} Torch {res['torch']}, precision {args.precision}, channels_last "
+             f"{args.channels_last}.", "",
              f"## Lightning step vs a bare PyTorch loop ({args.arch}/{args.encoder}, batch {args.batch}, "
              f"{args.size} x {args.size}; target ratio <= 1.05)", "",
              "| phase | Lightning step (s) | bare loop step (s) | ratio |", "|---|---|---|---|"]
@@ -258,7 +253,7 @@ def main() -> None:
         lines.append(f"| {k} | {r['train_images_per_s']:.1f} | {r['infer_images_per_s']:.1f} |")
     lines += ["", f"Inference latency, UNet++/resnet34, batch 1, {args.latency_size} x {args.latency_size}: "
               f"{res['latency_ms_unetplusplus_resnet34_b1']:.1f} ms (paper: 6.4 ms on an RTX 4080 laptop GPU)."]
-    (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    write_report(Path(args.out), stem, "\n".join(lines), res)
     print("\n".join(lines))
 
 

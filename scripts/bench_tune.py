@@ -20,17 +20,19 @@ import optuna
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from advseg.report.benchmark import produced_by, provenance, write_report  # noqa: E402
+
 
 def run(out: Path, trials: int, pruner: str, extra: list[str]) -> dict:
-    from advseg.cli.tune import tune
     from advseg.config import compose_config
+    from advseg.jobs.tuning import run_tune
 
     over = ["experiment=quickstart", f"n_trials={trials}", f"paths.output_dir={out}", f"pruner.name={pruner}",
             "pruner.n_startup_trials=2", "pruner.n_warmup_steps=1", "logger=none", "trainer.enable_progress_bar=false",
             *extra]
     cfg = compose_config("tune", over)
     t0 = time.time()
-    report = tune(cfg, task_overrides=over)
+    report = run_tune(cfg, over)
     return summarise(out, pruner, report, time.time() - t0)
 
 
@@ -58,7 +60,7 @@ def main() -> None:
     work = Path(args.work)
     if args.recount:
         old = json.loads((Path(args.out) / "tune.json").read_text())
-        res = dict(old)
+        res = {**old, **provenance("scripts/bench_tune.py")}
         for k in ("full", "pruned"):
             storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(work / k / "study.journal")))
             study = optuna.load_study(study_name="paper", storage=storage)
@@ -68,15 +70,12 @@ def main() -> None:
                                         optuna.trial.TrialState.FAIL)}}
             res[k] = summarise(work / k, old[k]["pruner"], rep, old[k]["wall_s"])
     else:
-        res = {"trials": args.trials, "setting": "experiment=quickstart " + " ".join(small),
+        res = {**provenance("scripts/bench_tune.py"), "trials": args.trials, "setting": "experiment=quickstart " + " ".join(small),
                "full": run(work / "full", args.trials, "none", small),
                "pruned": run(work / "pruned", args.trials, "median", small)}
     res["compute_ratio_pruned_over_full"] = res["pruned"]["wall_s"] / res["full"]["wall_s"]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "tune.json").write_text(json.dumps(res, indent=2))
-    lines = ["# Pruned vs full random search", "", f"{args.trials} trials each, random sampler seed 0 (same proposals), "
-             f"`{res['setting']}`, 2 CPU cores. Produced by `python scripts/bench_tune.py`.", "",
+    lines = ["# Pruned vs full random search", "", f"{res['trials']} trials each, random sampler seed 0 (same proposals), "
+             f"`{res['setting']}`. {produced_by(res)}", "",
              "| search | best val IoU | trials complete / pruned / failed | training epochs | wall time (s) |",
              "|---|---|---|---|---|"]
     for k in ("full", "pruned"):
@@ -87,7 +86,7 @@ def main() -> None:
     res["epoch_ratio_pruned_over_full"] = res["pruned"]["epochs_trained"] / max(res["full"]["epochs_trained"], 1)
     lines += ["", f"Compute of the pruned search: {res['compute_ratio_pruned_over_full']:.2f}x the full search's wall "
               f"time, {res['epoch_ratio_pruned_over_full']:.2f}x its training epochs."]
-    (out / "tune.md").write_text("\n".join(lines) + "\n")
+    write_report(Path(args.out), "tune", "\n".join(lines), res)
     print("\n".join(lines))
 
 

@@ -8,6 +8,8 @@ rerun keeps as it was.
 from __future__ import annotations
 
 import os
+import shlex
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +40,25 @@ def write_report(out_dir: Path, name: str, body: str, data: dict[str, Any]) -> P
     os.replace(tmp, md)
     write_json(out_dir / f"{name}.json", data)
     return md
+
+
+def provenance(script: str, argv: list[str] | None = None, threads: int | None = None) -> dict[str, Any]:
+    """What produced a results file: the command as run, the git commit and the machine (CPU model, flags, threads)."""
+    from ..training.meta import git_commit, hardware
+
+    args = sys.argv[1:] if argv is None else argv
+    hw = hardware()
+    if threads is not None:
+        hw["cpu_threads"] = threads
+    return {"command": " ".join(["python", script, *map(shlex.quote, args)]), "commit": git_commit(), "hardware": hw}
+
+
+def produced_by(prov: dict[str, Any]) -> str:
+    """The header sentence for :func:`provenance`: ``Produced by `python ...` at commit `...` on <CPU>.``"""
+    from ..training.meta import describe_hardware
+
+    return (f"Produced by `{prov['command']}` at commit `{prov['commit']}` on "
+            f"{describe_hardware(prov['hardware'])}.")
 
 
 def md_table(header: list[str], rows: list[list[Any]]) -> list[str]:

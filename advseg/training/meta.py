@@ -76,4 +76,4 @@ def describe_hardware(hw: dict[str, object] | None = None) -> str:
     flags = ", ".join(hw.get("cpu_flags") or []) or "flags unknown"
     gpu = f"; GPU {', '.join(hw['gpus'])}" if hw.get("gpus") else "; no GPU"
     return (f"{hw.get('processor')} ({flags}), torch CPU kernels {hw.get('cpu_capability')}, "
-            f"{hw.get('cpu_threads')} threads{gpu}")
+            f"{hw.get('cpu_threads')} thread{'' if hw.get('cpu_threads') == 1 else 's'}{gpu}")
