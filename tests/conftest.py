@@ -52,6 +52,25 @@ def tiny_run(sim_dataset, tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="session")
+def learned_run(tmp_path_factory):
+    """A tiny model trained until it has learned its 9 training frames (4 sweeps x 3 frames, both modes, 64 x 64).
+
+    Returns the run folder and its dataset. Dice + BCE at 3e-3, no augmentation, 16 epochs of 32
+    frames: about 30 s on 2 cores.
+    """
+    from advseg.sim import SimConfig, simulate_dataset
+    from advseg.training.run import train
+
+    base = tmp_path_factory.mktemp("learned")
+    ds = simulate_dataset(base / "ds", SimConfig(), n_sweeps=4, frames_per_sweep=3, image_size=(64, 64), seed=1,
+                          mode="both")
+    train(compose_cfg("train", tiny_train_overrides(base / "run", ds) + [
+        "phases.supervised_epochs=16", "phases.adversarial_epochs=0", "augment=none", "loss=dice",
+        "loss.terms.bce.weight=1.0", "data.epoch_samples=32", "optim.supervised.lr=3e-3", "logger=none"]))
+    return base / "run", ds
+
+
 TINY_ADV = ["generator.encoder=mobilenet_v2", "generator.decoder_channels=null"]
 
 

@@ -197,6 +197,27 @@ def test_failures_are_named_per_cell_and_each_cell_has_a_3d_figure(tmp_path):
     assert (tmp_path / "ok" / "figures" / "trial_theta10_dp3.png").stat().st_size > 10000
 
 
+def test_table2_with_a_trained_network_in_the_loop_matches_its_recorded_count(learned_run, tmp_path):
+    """The paper's loop with a network segmenting the transverse frames: a 1-cell grid, 2 trials.
+
+    The counts were recorded from this tiny model (64 x 64, 9 training frames) and pin the whole
+    path: its transverse crossings are partly missed (short-line recall 0.36), so one trial gets too
+    few points to fit, where ground-truth masks reposition both.
+    """
+    from advseg.cli.reposition import run_reposition
+
+    run, _ = learned_run
+    s = run_reposition(compose_cfg("reposition", [
+        f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", "grid.theta_deg=[10]", "grid.dp_mm=[3]", "grid.trials=2",
+        "sensitivity.enabled=false", "figures=false", f"paths.output_dir={tmp_path}"]))
+    assert list(s["config"]["trial"]["image_size"]) == [64, 64]  # frames rendered at the model's input size
+    assert s["n_trials"] == 2 and s["n_detected_by_monitor"] == 2
+    assert s["n_success"] == 1 and s["failures"] == {"too_few_points": 1}
+    assert s["short_lines"]["recall"]["mean"] == pytest.approx(0.3645, abs=0.05)
+    assert s["ground_truth"]["n_success"] == 2 and s["ground_truth"]["failures"] == {}
+    assert "1/2" in (tmp_path / "table2.md").read_text()
+
+
 @pytest.mark.parametrize("s0,s1", [(0.0, 50.0), (10.0, 40.0), (25.0, 50.0)])
 def test_a_straight_fit_through_a_bent_needle_has_the_analytic_bias(s0, s1):
     from advseg.geometry import fit_line

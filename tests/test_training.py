@@ -238,3 +238,18 @@ def test_hard_negative_mining_scores_the_mined_frames_after_every_epoch(sim_data
         own = {f"neg{i}": float((torch.sigmoid(module.generator(ds[i]["image"][None])) > 0.5).double().mean())
                for i in range(5)}
     assert {t["id"]: t["marked_share"] for t in last["top"]} == pytest.approx(own, abs=1e-9)
+
+
+def test_training_learns_a_tiny_model_fits_its_own_frames(learned_run):
+    """Training learns: after 16 short epochs the tiny model marks each of its 9 training needles at IoU >= 0.9."""
+    from advseg.data.format import IMAGE_DIR, MASK_DIR, read_png
+    from advseg.inference import Segmenter
+    from advseg.metrics.pixel import mask_iou
+
+    run, ds = learned_run
+    splits = json.loads((run / "splits.json").read_text())
+    seg = Segmenter.from_checkpoint(run / "checkpoints" / "last.ckpt")
+    ious = [mask_iou(seg.predict(read_png(ds / IMAGE_DIR / f"{i}.png")).mask, read_png(ds / MASK_DIR / f"{i}.png") > 0)
+            for i in splits["train"]]
+    assert len(ious) == 9 and min(ious) >= 0.9, ious
+    assert _metrics(run)["epochs_run"] == 16
