@@ -22,17 +22,6 @@ def batchnorm_layers(module: nn.Module) -> list[nn.modules.batchnorm._BatchNorm]
     return [m for m in module.modules() if isinstance(m, BN_TYPES) and m.track_running_stats]
 
 
-def adapt_mode(cfg) -> tuple[str, int]:
-    """``adapt`` and ``adapt_frames`` of a verb's config, checked (one line naming the key on error)."""
-    mode = str(cfg.get("adapt", "none") or "none")
-    if mode not in ADAPT_MODES:
-        raise ValueError(f"adapt={mode!r}: must be one of {list(ADAPT_MODES)}")
-    n = cfg.get("adapt_frames", 64)
-    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
-        raise ValueError(f"adapt_frames={n!r}: must be an integer >= 2")
-    return mode, n
-
-
 @torch.no_grad()
 def reestimate_batchnorm(module: nn.Module, batches: Iterable[torch.Tensor]) -> int:
     """Replace every batch-norm layer's running mean and variance by those of ``batches``.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import numbers
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -13,7 +13,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from .adaptation import reestimate_batchnorm
+from .adaptation import ADAPT_MODES, reestimate_batchnorm
 from .checkpoint import CheckpointError, load_state_into, load_training_checkpoint
 from .data.crop import CROP_MODES, CropBox, find_imaging_region
 from .data.normalise import normalise
@@ -101,6 +101,63 @@ class ExportedNetwork:
 TTA_MODES = ("none", "flip")
 
 
+@dataclass(frozen=True)
+class SegmenterOptions:
+    """The one rule for the network a verb runs (eval, predict, monitor, reposition, gradcam).
+
+    Exactly one of ``model`` (an export) and ``ckpt_path`` (a training checkpoint, never an export);
+    the other fields are the same keys in every verb's config. ``adapt``/``adapt_frames`` are applied
+    by the verb, which knows the frames to adapt on. Values are checked here, naming the key.
+    """
+
+    ckpt_path: str | None = None
+    model: str | None = None
+    device: str = "cpu"
+    threshold: float | None = None
+    crop: str | None = None
+    tta: str = "none"
+    trust_torchscript: bool = False
+    adapt: str = "none"
+    adapt_frames: int = 64
+
+    def __post_init__(self) -> None:
+        if bool(self.model) == bool(self.ckpt_path):
+            raise ValueError("give exactly one of ckpt_path=RUN/checkpoints/best.ckpt and model=EXPORT/model.json"
+                             + (f" (got both: ckpt_path={self.ckpt_path}, model={self.model})" if self.model else ""))
+        if self.tta not in TTA_MODES:
+            raise ValueError(f"tta={self.tta!r}: must be one of {list(TTA_MODES)}")
+        if self.adapt not in ADAPT_MODES:
+            raise ValueError(f"adapt={self.adapt!r}: must be one of {list(ADAPT_MODES)}")
+        n = self.adapt_frames
+        if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+            raise ValueError(f"adapt_frames={n!r}: must be an integer >= 2")
+
+    @classmethod
+    def from_config(cls, cfg: Any, **given: Any) -> "SegmenterOptions":
+        """The fields from a verb's config (a DictConfig or mapping; absent or null keys keep their defaults),
+        ``given`` overriding them."""
+        values = {f.name: cfg.get(f.name) for f in fields(cls) if cfg.get(f.name) is not None}
+        values.update({k: v for k, v in given.items() if v is not None})
+        for key in ("ckpt_path", "model", "device", "tta", "adapt", "crop"):
+            if key in values:
+                values[key] = str(values[key])
+        if "trust_torchscript" in values:
+            values["trust_torchscript"] = bool(values["trust_torchscript"])
+        return cls(**values)
+
+    def without_adaptation(self) -> "SegmenterOptions":
+        """These options, refused when they ask for ``adapt`` (for verbs with no frames to adapt on first)."""
+        if self.adapt != "none":
+            raise ValueError(f"adapt={self.adapt}: adaptation is applied by eval.py and predict.py only")
+        return self
+
+    def build(self, threads: int | None = None) -> "Segmenter":
+        kw = dict(device=self.device, threshold=self.threshold, crop=self.crop, tta=self.tta)
+        if self.ckpt_path:
+            return Segmenter.from_checkpoint(self.ckpt_path, **kw)
+        return Segmenter.from_model(self.model, threads=threads, trust_torchscript=self.trust_torchscript, **kw)
+
+
 class Segmenter:
     """[Crop to the imaging field] -> normalise -> letterbox -> network -> sigmoid -> back to the
     native grid -> threshold. With ``crop="auto"`` the result is placed back into the full frame.
@@ -153,19 +210,8 @@ class Segmenter:
 
     @classmethod
     def from_config(cls, cfg: Any, threads: int | None = None) -> "Segmenter":
-        """The one rule for the network a verb runs: exactly one of ``model`` (an export) and ``ckpt_path``
-        (a training checkpoint, never an export), with ``device``, ``threshold``, ``crop``, ``tta`` and
-        ``trust_torchscript`` from the same config."""
-        get = cfg.get
-        model, ckpt = get("model"), get("ckpt_path")
-        if bool(model) == bool(ckpt):
-            raise ValueError("give exactly one of ckpt_path=RUN/checkpoints/best.ckpt and model=EXPORT/model.json"
-                             + (f" (got both: ckpt_path={ckpt}, model={model})" if model else ""))
-        kw = dict(device=str(get("device", "cpu") or "cpu"), threshold=get("threshold"), crop=get("crop"),
-                  tta=str(get("tta", "none") or "none"))
-        if ckpt:
-            return cls.from_checkpoint(ckpt, **kw)
-        return cls.from_model(model, threads=threads, trust_torchscript=bool(get("trust_torchscript", False)), **kw)
+        """The network a verb's config names (:class:`SegmenterOptions`)."""
+        return SegmenterOptions.from_config(cfg).build(threads)
 
     @classmethod
     def from_model(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,

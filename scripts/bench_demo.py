@@ -76,7 +76,7 @@ def whole_command(recipe: str, isa: str, work: Path, before_ref: str) -> dict:
 
 
 def _commit(src: Path) -> str:
-    from advseg.training.meta import git_commit
+    from advseg.provenance import git_commit
 
     return git_commit(src)
 
@@ -99,7 +99,7 @@ def breakdown(recipe: str, work: Path, steps: int) -> dict:
     from advseg.losses import discriminator_loss, generator_adversarial_loss
     from advseg.metrics.pixel import MaskStats
     from advseg.sim import SimConfig, simulate_spec
-    from advseg.training.meta import hardware
+    from advseg.provenance import hardware
     from advseg.training.run import build_datamodule, build_module
 
     cfg = compose_config("demo", RECIPES[recipe] + [f"paths.output_dir={work / 'probe'}",
@@ -200,7 +200,7 @@ def fmt_s(v: float | None) -> str:
 
 def report(res: dict, args) -> str:
     from advseg.report.benchmark import md_table
-    from advseg.training.meta import describe_hardware
+    from advseg.provenance import describe_hardware
 
     lines = ["# `make demo`: where the time goes, before and after", "",
              f"Produced by `python scripts/bench_demo.py --parts {args.parts} --recipes {args.recipes} --isa {args.isa} "
@@ -277,7 +277,7 @@ def main() -> None:
         return
 
     from advseg.report.benchmark import write_report
-    from advseg.training.meta import git_commit, hardware
+    from advseg.provenance import git_commit, hardware
 
     parts, recipes = args.parts.split(","), args.recipes.split(",")
     work = Path(tempfile.mkdtemp(prefix="bench_demo_"))

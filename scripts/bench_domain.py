@@ -121,9 +121,14 @@ def score(ckpt: Path, data: Path, out: Path, adapt: str = "none", **options) -> 
     """``metrics.json`` of ``ckpt`` on ``data`` (reused when ``out`` has one); ``options``: more EvalRequest fields."""
     from advseg.evaluation import EvalRequest, evaluate
 
-    if (out / "metrics.json").exists():
+    if (out / "metrics.json").exists() and (not options.get("shape_gate") or _has_column(out / "per_image.csv", "shape_ok")):
         return json.loads((out / "metrics.json").read_text())
     return evaluate(EvalRequest(data, out, ckpt_path=ckpt, n_overlays=4, adapt=adapt, **options))
+
+
+def _has_column(csv_file: Path, name: str) -> bool:
+    with csv_file.open() as f:
+        return name in f.readline().strip().split(",")
 
 
 def recipe_hash(run_dir: Path) -> str:
@@ -167,7 +172,7 @@ def main() -> None:
         ap.error(f"--real {args.real}: missing {', '.join(missing)} (the shared real recording)")
 
     from advseg.sim.backgrounds import library_sources
-    from advseg.training.meta import git_commit, hardware
+    from advseg.provenance import git_commit, hardware
 
     train_sources = [s for s in library_sources() if s != args.hold_out]
     work = args.work
@@ -224,7 +229,7 @@ def _ms(values: list[float]) -> str:
 def write_markdown(results: dict, out: Path) -> None:
     """``domain.md`` (generated part + the kept commentary) and ``domain.json``, written whole."""
     from advseg.report.benchmark import md_table, write_report
-    from advseg.training.meta import describe_hardware
+    from advseg.provenance import describe_hardware
 
     held = results["held_out_source"]
     lines = [

@@ -17,6 +17,7 @@ checkpoint as it is.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import shutil
 import sys
@@ -113,26 +114,15 @@ def test_folder(work: Path, ref: Path, ids: list[str]) -> Path:
     return write_dataset(out, frames, {**info, "name": "outlined reference, last part"})
 
 
-def gate(ckpt: Path, test: Path) -> dict:
-    """The self-training gate on the test frames: the share of predictions that pass the needle-shape
-    check (advseg.needle.shape), and the share of those on the reference's axis (pseudo-labels
-    self-training would keep, and how many of them are right)."""
-    from advseg.data.format import read_png
-    from advseg.inference import Segmenter
-    from advseg.needle.metrics import evaluate_frame
-    from advseg.needle.shape import check_needle_shape
-
-    seg = Segmenter.from_checkpoint(ckpt)
-    spacing = tuple(json.loads((test / "dataset.json").read_text())["pixel_spacing_mm"])
-    passed = right = n = 0
-    for f in sorted((test / "images").iterdir()):
-        img, ref = read_png(f), read_png(test / "masks" / f.name) > 0
-        pred = seg.predict(img).mask
-        n += 1
-        if check_needle_shape(pred, img, spacing).ok:
-            passed += 1
-            right += evaluate_frame(pred, ref, spacing).metrics["axis_found"] == 1.0
-    return {"gate_passed": passed / max(n, 1), "gate_on_axis": right / passed if passed else None}
+def gate(eval_dir: Path) -> dict:
+    """The self-training gate on the scored frames (``per_image.csv`` of a ``shape_gate`` evaluation): the
+    share of predictions that pass the needle-shape check (advseg.needle.shape), and the share of
+    those on the reference's axis (pseudo-labels self-training would keep, and how many are right)."""
+    with (eval_dir / "per_image.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    passed = [r for r in rows if float(r["shape_ok"]) == 1.0]
+    right = sum(float(r["axis_found"]) == 1.0 for r in passed)
+    return {"gate_passed": len(passed) / max(len(rows), 1), "gate_on_axis": right / len(passed) if passed else None}
 
 
 def main() -> None:
@@ -151,7 +141,7 @@ def main() -> None:
         write_markdown(json.loads((args.out / "fewshot.json").read_text()), args.out)
         return
     from advseg.sim.backgrounds import library_sources
-    from advseg.training.meta import git_commit, hardware
+    from advseg.provenance import git_commit, hardware
 
     train_sources = [s for s in library_sources() if s != args.hold_out]
     ref = build_test_sets(args.work, train_sources, args.hold_out, 128, args.real)["d_real_needle"]
@@ -184,13 +174,14 @@ def main() -> None:
                                 f"phases.supervised_epochs={args.epochs}", f"data.mix=[{{root:{data},share:{args.share}}}]",
                                 *FINETUNE], work / f"k{k}-seed{seed}.log")
                 ckpt = run_dir / "checkpoints" / "last.ckpt"
-            s = score(ckpt, test, (work / f"k{k}-seed{seed}") / "eval_last")
+            scored = (work / f"k{k}-seed{seed}") / "eval_last"
+            s = score(ckpt, test, scored, shape_gate=True)
             fit = score(ckpt, data, run_dir / "eval_labelled", allow_train_frames=True)["iou"]["mean"] \
                 if k else None
             row = {"k": k, "seed": seed, "labelled": [fnum(f) for f in labelled], "ckpt": str(ckpt),
                    "train_wall_s": wall, "config_hash": recipe_hash(run_dir) if k else None,
                    **{m: s[m]["mean"] for m in METRICS}, "n_frames": s["n_frames"], "labelled_iou": fit,
-                   "false_needle_share": s["false_positive_frames"] / max(s["n_frames"], 1), **gate(ckpt, test)}
+                   "false_needle_share": s["false_positive_frames"] / max(s["n_frames"], 1), **gate(scored)}
             results["rows"].append(row)
             print(json.dumps(row), flush=True)
             write_markdown(results, args.out)
@@ -199,7 +190,7 @@ def main() -> None:
 def write_markdown(results: dict, out: Path) -> None:
     """``fewshot.md`` (generated part + the kept commentary) and ``fewshot.json``, written whole."""
     from advseg.report.benchmark import md_table, write_report
-    from advseg.training.meta import describe_hardware
+    from advseg.provenance import describe_hardware
 
     fr = results["frames"]
     lines = [

@@ -201,7 +201,7 @@ def main() -> None:
         results["bare"].append({"wall_s": wall, "frames_s": float(line[1]), "n": int(line[3])})
     med = {k: {m: float(np.median([r[m] for r in v])) for m in ("wall_s", "frames_s")} for k, v in results.items()}
     from advseg.report.benchmark import md_table, write_report
-    from advseg.training.meta import describe_hardware, git_commit, hardware
+    from advseg.provenance import describe_hardware, git_commit, hardware
 
     n = results["bare"][0]["n"]
     report = {"refused": refused, "runs": results, "median": med, "frames": n, "video": str(video), "shape": list(shape),

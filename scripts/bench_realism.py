@@ -128,7 +128,7 @@ def main() -> None:
     ap.add_argument("--real", type=Path, default=REAL)
     args = ap.parse_args()
     from advseg.sim.backgrounds import library_sources
-    from advseg.training.meta import git_commit, hardware
+    from advseg.provenance import git_commit, hardware
 
     train_sources = [s for s in library_sources() if s != args.hold_out]
     ref = build_test_sets(args.work, train_sources, args.hold_out, SIZE, args.real)["d_real_needle"]
@@ -155,7 +155,7 @@ def main() -> None:
 
 def write_markdown(results: dict, out: Path) -> None:
     from advseg.report.benchmark import md_table, write_report
-    from advseg.training.meta import describe_hardware
+    from advseg.provenance import describe_hardware
 
     lines = [
         "# Realism check: composite needle patches against the real recording's",

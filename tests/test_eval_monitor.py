@@ -77,3 +77,41 @@ def test_monitor_is_quiet_on_a_steady_insertion(tmp_path):
                                   "scenario.misalign_deg=0", "scenario.image_size=[128,128]"])
     s = run_monitor(cfg)
     assert s["flagged_frames"] == 0 and not s["detected"]
+
+
+def test_shape_gate_column_is_the_needle_shape_check_of_each_scored_mask(sim_dataset, tmp_path):
+    from advseg.data.format import IMAGE_DIR, MASK_DIR, read_png
+    from advseg.evaluation import EvalRequest
+    from advseg.needle.shape import check_needle_shape
+
+    out = tmp_path / "gate"
+    evaluate(EvalRequest(sim_dataset, out, predictions_dir=sim_dataset / MASK_DIR, shape_gate=True, n_overlays=0))
+    rows = list(csv.DictReader((out / "per_image.csv").open()))
+    spacing = tuple(json.loads((sim_dataset / "dataset.json").read_text())["pixel_spacing_mm"])
+    expected = [float(check_needle_shape(read_png(sim_dataset / MASK_DIR / f"{r['id']}.png") > 0,
+                                         read_png(sim_dataset / IMAGE_DIR / f"{r['id']}.png"), spacing).ok) for r in rows]
+    assert [float(r["shape_ok"]) for r in rows] == expected
+    assert 0 < sum(expected) < len(expected)  # the rendered needles pass where they are long enough, not everywhere
+    evaluate(EvalRequest(sim_dataset, tmp_path / "plain", predictions_dir=sim_dataset / MASK_DIR, n_overlays=0))
+    assert "shape_ok" not in (tmp_path / "plain" / "per_image.csv").open().readline()
+
+
+def test_segmenter_options_are_one_rule_for_every_verb(tiny_run):
+    from advseg.evaluation import EvalRequest
+    from advseg.inference import SegmenterOptions
+
+    ckpt = str(tiny_run / "checkpoints" / "best.ckpt")
+    with pytest.raises(ValueError, match="exactly one of ckpt_path=.* and model=.*got both"):
+        SegmenterOptions(ckpt_path=ckpt, model="x/model.json")
+    with pytest.raises(ValueError, match="exactly one of"):
+        SegmenterOptions()
+    for key, bad in (("tta", "rot90"), ("adapt", "tent"), ("adapt_frames", 1), ("adapt_frames", True)):
+        with pytest.raises(ValueError, match=f"^{key}="):
+            SegmenterOptions(ckpt_path=ckpt, **{key: bad})
+    cfg = compose_cfg("eval", [f"ckpt_path={ckpt}", "data.root=x", "threshold=0.3", "tta=flip", "adapt=bn"])
+    from_cfg = SegmenterOptions.from_config(cfg)
+    assert from_cfg == SegmenterOptions(ckpt_path=ckpt, threshold=0.3, tta="flip", adapt="bn")
+    assert EvalRequest("x", "o", ckpt_path=ckpt, threshold=0.3, tta="flip", adapt="bn").segmenter_options() == from_cfg
+    seg = from_cfg.build()
+    assert seg.threshold == 0.3 and seg.tta == "flip" and seg.generator is not None
+    assert SegmenterOptions.from_config(cfg, tta="none").tta == "none"  # given values override the config

@@ -83,6 +83,7 @@ print(f"TTA {worst:.3e} {moved:.3e}")
 """
 
 
+@pytest.mark.slow  # three subprocesses, about 75 s
 @pytest.mark.parametrize("fmt", ["onnx", "openvino", "torchscript"])
 def test_flip_tta_through_each_exported_runtime_agrees_with_the_checkpoint(exports, fmt):
     """Each runtime in its own process: an earlier in-process version crashed the next torch test."""

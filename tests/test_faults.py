@@ -218,6 +218,56 @@ def test_bad_checkpoints_are_one_line_and_a_crafted_pickle_runs_nothing(tiny_run
     assert not MARKER.exists()
 
 
+CRAFTED_TORCHSCRIPT = """
+import sys
+import torch
+
+
+class Writes(torch.nn.Module):  # a network that creates and writes a file of the attacker's choosing when run
+    def forward(self, x):
+        t = torch.from_file(MARKER, True, 8, dtype=torch.uint8)
+        t.fill_(65)
+        return x + t[:1].float() * 0.0
+
+
+torch.jit.script(Writes()).save(sys.argv[1])
+"""
+
+
+def test_a_crafted_torchscript_export_runs_nothing_unless_trusted(tiny_run, tmp_path):
+    """A TorchScript export is code: every verb refuses it without trust_torchscript=true, and no file appears.
+
+    The same export with trust_torchscript=true does write its file: the refusal is what protects."""
+    from advseg.export import export_model
+    from advseg.inference import Segmenter
+
+    marker = tmp_path / "written_by_the_model"
+    real = export_model(tiny_run / "checkpoints" / "last.ckpt", "torchscript", tmp_path / "real")
+    evil = tmp_path / "evil"
+    evil.mkdir()
+    (evil / "model.json").write_text(real.read_text())  # a valid sidecar, checked, naming model.pt
+    script = tmp_path / "craft.py"
+    script.write_text(CRAFTED_TORCHSCRIPT.replace("MARKER", repr(str(marker))))
+    subprocess.run([sys.executable, str(script), str(evil / "model.pt")], check=True, env=ENV, timeout=300)
+    before = checksums(evil)
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    import cv2
+
+    cv2.imwrite(str(frames / "f0.png"), np.full((64, 64), 90, np.uint8))
+    for verb, args in (("predict", [f"src={frames}", "format=folder", "pixel_spacing_mm=[0.1,0.1]"]),
+                       ("reposition", ["grid.theta_deg=[5]", "grid.dp_mm=[0]", "grid.trials=1", "sensitivity.enabled=false"]),
+                       ("monitor", ["source=sim"])):
+        proc = run(verb, f"model={evil / 'model.json'}", *args, f"paths.output_dir={tmp_path / verb}")
+        assert_one_line(proc, "trust_torchscript")
+        assert not marker.exists(), verb
+    proc = run("eval", f"model={evil / 'model.json'}", f"data.root={frames}", f"paths.output_dir={tmp_path / 'ev'}")
+    assert proc.returncode == 2 and not marker.exists()
+    assert checksums(evil) == before
+    Segmenter.from_model(evil / "model.json", trust_torchscript=True).predict(np.full((64, 64), 90, np.uint8))
+    assert marker.read_bytes() == b"A" * 8  # trusted, it ran
+
+
 # -- other verbs --------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_bad_storage_urls_are_one_line(tmp_path):

@@ -13,7 +13,7 @@ from omegaconf import DictConfig
 from ..checkpoint import load_training_checkpoint
 from ..data.format import IMAGE_DIR, MASK_DIR, frame_file, list_stems, read_png
 from ..explain.gradcam import default_target_layer, gradcam_frame, overlay
-from ..inference import Segmenter
+from ..inference import SegmenterOptions
 from ..jsonio import write_json
 
 
@@ -42,7 +42,7 @@ def run_gradcam(cfg: DictConfig) -> dict:
         ids = ids[: int(cfg.n_frames)]
     rows, scores, no_pred = [], [], []
     for ckpt, label in zip(ckpts, labels):
-        seg = Segmenter.from_checkpoint(ckpt, device=str(cfg.device), threshold=cfg.get("threshold"))
+        seg = SegmenterOptions.from_config(cfg, ckpt_path=str(ckpt), model=None).build()
         layer = cfg.get("target_layer") or default_target_layer(seg.generator)
         cells = []
         for fid in ids:

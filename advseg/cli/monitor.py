@@ -46,9 +46,9 @@ def run_monitor(cfg: DictConfig) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     segment = None
     if cfg.get("ckpt_path") or cfg.get("model"):
-        from ..inference import Segmenter
+        from ..inference import SegmenterOptions
 
-        segmenter = Segmenter.from_config(cfg)
+        segmenter = SegmenterOptions.from_config(cfg).without_adaptation().build()
 
         def segment(image: np.ndarray) -> np.ndarray:
             return segmenter.predict(image).mask

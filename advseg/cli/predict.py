@@ -10,7 +10,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from ..adaptation import adapt_mode, spread_stream
+from ..adaptation import spread_stream
 from ..config import to_dict, to_plain
 from ..data.importers.sources import find_recordings, open_recording, recording_spacing, selected
 from ..jsonio import write_json
@@ -20,22 +20,20 @@ from ..prediction import FrameSelection, NoFramesSelected, predict_recordings
 
 
 def predict(cfg: DictConfig) -> dict:
-    from ..inference import Segmenter
+    from ..inference import SegmenterOptions
 
     out = Path(cfg.paths.output_dir)
     if (out / "needle.csv").exists() and not cfg.get("overwrite", False):
         raise FileExistsError(f"{out / 'needle.csv'} exists; pass overwrite=true or another paths.output_dir")
-    if not (cfg.get("model") or cfg.get("ckpt_path")):
-        raise ValueError("give ckpt_path=RUN/checkpoints/best.ckpt or model=EXPORT/model.json")
+    options = SegmenterOptions.from_config(cfg)
     kind = str(cfg.format)
     recs = [open_recording(p, kind) for p in find_recordings(cfg.src, kind)]
     spacing = recording_spacing(to_plain(cfg.get("pixel_spacing_mm")), recs)
-    adapt, adapt_n = adapt_mode(cfg)
-    seg = Segmenter.from_config(cfg)
+    seg = options.build()
     sel = FrameSelection(int(cfg.stride), cfg.get("start_s"), cfg.get("end_s"))
-    if adapt == "bn":  # the recordings' own statistics: frames spread over all of them, decoded once more
+    if options.adapt == "bn":  # the recordings' own statistics: frames spread over all of them, decoded once more
         seg.adapt_batchnorm(spread_stream((fr.image for rec in recs for fr in rec.frames()
-                                           if selected(fr, sel.stride, sel.start_s, sel.end_s)), adapt_n))
+                                           if selected(fr, sel.stride, sel.start_s, sel.end_s)), options.adapt_frames))
     try:
         rows, wall = predict_recordings(recs, seg, spacing, out, DetectionConfig(**to_dict(cfg.needle)),
                                         MonitorConfig(**to_dict(cfg.misalignment)), sel, bool(cfg.get("video", True)),
@@ -48,7 +46,7 @@ def predict(cfg: DictConfig) -> dict:
                "flagged_frames": int(sum(r["misaligned"] for r in rows)), "wall_s": wall,
                "frames_per_s": len(rows) / wall if wall > 0 else None, "pixel_spacing_mm": list(spacing),
                "model": str(cfg.get("model") or cfg.ckpt_path), "sources": [r.path.name for r in recs],
-               "adapt": adapt, "adapted_frames": seg.adapted_frames}
+               "adapt": options.adapt, "adapted_frames": seg.adapted_frames}
     write_json(out / "summary.json", summary)
     print(f"{len(rows)} frames, needle found in {summary['found_frames']}, flagged {summary['flagged_frames']} "
           f"({summary['frames_per_s']:.1f} frames/s): {out / 'needle.csv'}, {out}/overlay_*.mp4, {out / 'length.png'}")

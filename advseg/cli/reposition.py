@@ -49,10 +49,10 @@ def run_reposition(cfg: DictConfig) -> dict:
     calibration = to_dict(cfg.calibrate) if cfg.get("calibrate") and cfg.calibrate.enabled else None
     source, segment, size = segmentation_source(cfg), None, GROUND_TRUTH_IMAGE_SIZE
     if source is not None:
-        from ..inference import Segmenter
+        from ..inference import SegmenterOptions
 
-        seg = Segmenter.from_config({**{k: cfg.get(k) for k in ("device", "tta", "trust_torchscript")},
-                                     ("model" if cfg.get("model") else "ckpt_path"): source})
+        which = "model" if cfg.get("model") else "ckpt_path"
+        seg = SegmenterOptions.from_config(cfg, **{which: source}).without_adaptation().build()
 
         def segment(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             pred = seg.predict(image)

@@ -1,6 +1,7 @@
 # python scripts/monitor.py [source=sim|folder] [folder=DIR] [ckpt_path=CKPT] [scenario.misalign_deg=12] ...
 defaults:
   - _self_
+  - segmenter: default   # ckpt_path | model, device, threshold, crop, tta, adapt
   - paths: default
   - sim: default
   - needle: default
@@ -10,11 +11,6 @@ defaults:
 task_name: monitor
 source: sim          # sim: a simulated insertion with a misalignment event; folder: frames in file-name order
 folder: null         # a dataset folder (masks used unless ckpt_path is given)
-ckpt_path: null      # segment the frames with a trained model instead of using ground-truth masks
-model: null          # or with an export (scripts/export.py: EXPORT/model.json)
-trust_torchscript: false  # a TorchScript export (model=) runs code when loaded: true only for one you trust
-device: cpu
-tta: none             # flip: average the probabilities of each frame and its mirror image (2 passes)
 scenario:
   frames: 80
   onset_frame: 50    # the probe starts to turn here

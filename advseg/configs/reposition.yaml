@@ -1,6 +1,7 @@
 # python scripts/reposition.py [ckpt_path=CKPT | model=EXPORT | segmentation=ground_truth] [noise.tracking_mm=0.2] [grid.trials=5] ...
 defaults:
   - _self_
+  - segmenter: default   # ckpt_path | model, device, threshold, crop, tta, adapt
   - paths: default
   - sim: default
   - trial: default     # advseg.robot.trial.TrialConfig
@@ -11,14 +12,9 @@ defaults:
 task_name: reposition
 seed: 0
 segmentation: network # network: a model segments the transverse frames (the paper's way); ground_truth: masks + noise
-ckpt_path: null       # the model: a checkpoint; with neither this nor model=, make demo's best checkpoint (demo_ckpt)
-model: null           # or an export (scripts/export.py: EXPORT/model.json)
-trust_torchscript: false  # a TorchScript export (model=) runs code when loaded: true only for one you trust
-demo_ckpt: ${paths.root_dir}/outputs/quickstart/checkpoints/best.ckpt
+demo_ckpt: ${paths.root_dir}/outputs/quickstart/checkpoints/best.ckpt  # the model when neither ckpt_path nor model is given
 compare_ground_truth: true   # with a model: also ground-truth masks + noise on the same trials, side by side
 figures: true         # figures/trial_theta<T>_dp<P>.png: a 3-D view of the first trial of each cell
-device: cpu
-tta: none             # flip: average the network's probabilities over each frame and its mirror image
 grid:                 # the paper's Table II: 3 x 3 cells, 5 trials each
   theta_deg: [5, 10, 15]
   dp_mm: [0, 3, 6]

@@ -8,13 +8,14 @@ import math
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 import yaml
 from omegaconf import DictConfig
 
-from ..adaptation import adapt_mode, spread
+from ..adaptation import spread
 from ..config import mix_roots, to_dict
 from ..data.check import check_dataset
 from ..data.format import (
@@ -29,6 +30,9 @@ from ..data.splits import load_splits
 from ..jsonio import write_json
 from ..needle import DetectedNeedle, DetectionConfig, find_needle
 from ..needle.metrics import evaluate_frame, format_table, summarise
+
+if TYPE_CHECKING:
+    from ..inference import SegmenterOptions
 
 
 def frame_spacing(record: dict, default: tuple[float, float]) -> tuple[float, float]:
@@ -121,10 +125,13 @@ class EvalRequest:
     needle: DetectionConfig = field(default_factory=DetectionConfig)
     continuity_threshold: float = 0.7
     trust_torchscript: bool = False
+    shape_gate: bool = False  # per_image.csv's shape_ok: the prediction passes advseg.needle.shape (self-training's gate)
 
-    def get(self, key: str, default=None):
-        """Mapping-style access, so the shared readers (``Segmenter.from_config``, ``adapt_mode``) take it."""
-        return getattr(self, key, default)
+    def segmenter_options(self) -> "SegmenterOptions":
+        """The network to score (with ``ckpt_path`` or ``model``), by the rule every verb uses."""
+        from ..inference import SegmenterOptions
+
+        return SegmenterOptions.from_config({}, **{f.name: getattr(self, f.name) for f in fields(SegmenterOptions)})
 
     @classmethod
     def from_config(cls, cfg: DictConfig) -> "EvalRequest":
@@ -148,9 +155,9 @@ def evaluate(request: EvalRequest | DictConfig) -> dict:
     if sum(bool(v) for v in (req.model, req.ckpt_path, pred_dir)) != 1:
         raise ValueError("give exactly one of ckpt_path=RUN/checkpoints/best.ckpt, model=EXPORT/model.json or "
                          "predictions_dir=DIR")
-    adapt, adapt_n = adapt_mode(req)
-    if adapt != "none" and not ckpt:
-        raise ValueError(f"adapt={adapt} adapts a network: give ckpt_path=..., not predictions_dir=")
+    if req.adapt != "none" and not ckpt:
+        raise ValueError(f"adapt={req.adapt} adapts a network: give ckpt_path=..., not predictions_dir=")
+    options = req.segmenter_options() if ckpt else None
     if ckpt:
         refuse_training_frames(ckpt, root, split, bool(req.allow_train_frames))
     splits_file = req.splits_file
@@ -162,11 +169,10 @@ def evaluate(request: EvalRequest | DictConfig) -> dict:
         raise ValueError(f"no frames to evaluate in {root} (split={split})")
     segmenter = None
     if ckpt:
-        from ..inference import Segmenter
-
-        segmenter = Segmenter.from_config(req)
-        if adapt == "bn":  # transductive: the statistics of the frames being scored, never their masks
-            segmenter.adapt_batchnorm(read_png(frame_file(root / IMAGE_DIR, fid)) for fid in spread(ids, adapt_n))
+        segmenter = options.build()
+        if options.adapt == "bn":  # transductive: the statistics of the frames being scored, never their masks
+            segmenter.adapt_batchnorm(read_png(frame_file(root / IMAGE_DIR, fid))
+                                      for fid in spread(ids, options.adapt_frames))
     else:
         preds = list_stems(Path(pred_dir))
         missing = [i for i in ids if i not in preds]
@@ -207,6 +213,10 @@ def evaluate(request: EvalRequest | DictConfig) -> dict:
                **({"mode": rec["mode"]} if rec.get("mode") else {}), **res.metrics, **timing}
         if pr_n is not None:
             row.update(pred_tip_row=pr_n.tip[0], pred_tip_col=pr_n.tip[1], pred_angle_deg=pr_n.angle_deg)
+        if req.shape_gate:
+            from ..needle.shape import check_needle_shape
+
+            row["shape_ok"] = float(check_needle_shape(mask, image, spacing).ok)
         rows.append(row)
         if k < n_overlays:
             cv2.imwrite(str(out / "overlays" / f"{fid}.png"), draw_overlay(image, gt, mask, res.gt_needle, pr_n))
@@ -222,7 +232,7 @@ def evaluate(request: EvalRequest | DictConfig) -> dict:
         summary["by_mode"] = {m: summarise([r for r in rows if r.get("mode") == m]) for m in modes}
     summary["source"] = {"ckpt_path": str(ckpt) if ckpt else None, "predictions_dir": str(pred_dir) if pred_dir else None,
                          "checkpoint_phase": segmenter.phase if segmenter else None,
-                         "adapt": adapt, "adapted_frames": segmenter.adapted_frames if segmenter else 0,
+                         "adapt": req.adapt, "adapted_frames": segmenter.adapted_frames if segmenter else 0,
                          "data_root": str(root), "split": split,
                          "pixel_spacing_mm": list(rep.info.pixel_spacing_mm),
                          "needle": asdict(needle_cfg), "continuity_threshold": t_con}

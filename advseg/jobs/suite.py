@@ -147,7 +147,7 @@ def execute_job(job: Job) -> str:
 
 def write_suite_report(out: Path, report_dir: Path, suite: dict, user: list[str], test_root: Path, counts: dict) -> dict:
     """Table I from the evaluated runs under ``out/runs`` into ``report_dir``, with ``settings.json``."""
-    from ..training.meta import git_commit
+    from ..provenance import git_commit
 
     tables = write_report(out / "runs", report_dir, order=[r["name"] for r in suite["runs"]],
                           baseline=suite.get("baseline"), plot_rows=suite.get("plot_rows"))

@@ -44,7 +44,7 @@ def write_report(out_dir: Path, name: str, body: str, data: dict[str, Any]) -> P
 
 def provenance(script: str, argv: list[str] | None = None, threads: int | None = None) -> dict[str, Any]:
     """What produced a results file: the command as run, the git commit and the machine (CPU model, flags, threads)."""
-    from ..training.meta import git_commit, hardware
+    from ..provenance import git_commit, hardware
 
     args = sys.argv[1:] if argv is None else argv
     hw = hardware()
@@ -55,7 +55,7 @@ def provenance(script: str, argv: list[str] | None = None, threads: int | None =
 
 def produced_by(prov: dict[str, Any]) -> str:
     """The header sentence for :func:`provenance`: ``Produced by `python ...` at commit `...` on <CPU>.``"""
-    from ..training.meta import describe_hardware
+    from ..provenance import describe_hardware
 
     return (f"Produced by `{prov['command']}` at commit `{prov['commit']}` on "
             f"{describe_hardware(prov['hardware'])}.")

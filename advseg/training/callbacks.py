@@ -150,6 +150,7 @@ class HardNegativeMining(Callback):
     def __init__(self, out: Path, floor: float = 0.002, threshold: float = 0.5, batch_size: int = 16, top: int = 10):
         self.out, self.floor, self.threshold, self.batch_size, self.top = Path(out), floor, threshold, batch_size, top
         self.history: list[dict] = []
+        self._plain: dict[int, object] = {}  # each mined folder without augmentation, built once
 
     @staticmethod
     def mined(train_ds) -> list[int]:
@@ -167,7 +168,10 @@ class HardNegativeMining(Callback):
         try:
             for j in self.mined(train_ds):
                 src = train_ds.extras[j]
-                plain = NeedleDataset(src.root, src.ids, src.letterbox, None, src.normalisation, src.seed, src.crop)
+                if j not in self._plain:
+                    self._plain[j] = NeedleDataset(src.root, src.ids, src.letterbox, None, src.normalisation, src.seed,
+                                                   src.crop)
+                plain = self._plain[j]
                 marked = []
                 with torch.no_grad():
                     for start in range(0, len(plain), self.batch_size):

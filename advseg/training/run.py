@@ -30,7 +30,7 @@ from ..models import check_input_size
 from ..sim import SimConfig, simulate_spec
 from .callbacks import HardNegativeMining, PhaseBest, RunSummary
 from .lock import check_free, run_folder_lock
-from .meta import git_commit, hardware, package_versions
+from ..provenance import git_commit, hardware, package_versions
 from .module import AdvSegModule, load_generator_weights
 from .progress import EpochProgress
 from .validate import protected_differences, untrusted_targets, validate_train_config

@@ -16,7 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..config import to_dict
 from ..jsonio import read_json_or_none, write_json
-from .meta import git_commit
+from ..provenance import git_commit
 
 KEY_FILE = "run_key.json"
 # What does not change the trained model: where it is written, how it is resumed, its label.

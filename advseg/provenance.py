@@ -1,4 +1,4 @@
-"""Run metadata: package versions, git commit, seed and hardware."""
+"""Provenance of a run or a timing: package versions, git commit and hardware (CPU model, SIMD flags, threads)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def package_versions() -> dict[str, str]:
 
 
 def git_commit(root: Path | None = None) -> str:
-    root = root or Path(__file__).resolve().parents[2]
+    root = root or Path(__file__).resolve().parents[1]
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5)
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
