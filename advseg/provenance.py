@@ -24,15 +24,18 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def git_commit(root: Path | None = None) -> str:
+def git_commit(root: Path | None = None, ignore: tuple[str, ...] = ()) -> str:
+    """HEAD's hash, ``+dirty`` when a tracked file differs from it (paths starting with ``ignore`` aside)."""
     root = root or Path(__file__).resolve().parents[1]
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, timeout=5)
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                                capture_output=True, text=True, timeout=5)
         if sha.returncode != 0:
             return "unknown"
-        return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+        changed = [line[3:] for line in status.stdout.splitlines() if line.strip()]
+        dirty = any(not path.startswith(ignore) for path in changed)
+        return sha.stdout.strip() + ("+dirty" if dirty else "")
     except (OSError, subprocess.TimeoutExpired):
         return "unknown"
 

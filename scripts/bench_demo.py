@@ -281,7 +281,7 @@ def main() -> None:
 
     parts, recipes = args.parts.split(","), args.recipes.split(",")
     work = Path(tempfile.mkdtemp(prefix="bench_demo_"))
-    res: dict = {"commit": git_commit(), "hardware": hardware(), "whole": [], "breakdown": {}}
+    res: dict = {"commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(), "whole": [], "breakdown": {}}
     try:
         if "breakdown" in parts:
             for isa in args.isa.split(","):

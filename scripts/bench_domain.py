@@ -3,6 +3,8 @@
 Recipes:
   quickstart     the quickstart experiment as it is (both phases, its own data and epochs)
   quickstart+real  the same with composites rendered like the real recording (speckle-sized PSF, gaps, 3 blends)
+  quickstart+real+neg  the same, a quarter of every epoch real needle-free frames (the training sources'
+                 train files, empty masks), drawn by hard-negative mining (data.mix mine: true)
   sim            pure simulation, the paper's augmentation            } the older, cheaper budget:
   composite      half the sweeps composites on real backgrounds       } supervised phase only,
   composite+dr   composites + augment=domain                          } --epochs on --sweeps x --frames
@@ -44,6 +46,8 @@ RECIPES = {
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": ["experiment=quickstart", *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
+    "quickstart+real+neg": ["experiment=quickstart", *REALISTIC,  # the same simulated folder as quickstart+real
+                            "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
     "sim": ["data.simulate.composite_fraction=0.0", "augment=paper"],
     "composite": ["data.simulate.composite_fraction=0.5", "augment=paper"],
     "composite+dr": ["data.simulate.composite_fraction=0.5", "augment=domain"],
@@ -91,6 +95,26 @@ def build_test_sets(work: Path, train_sources: list[str], held: str, size: int, 
         # Spacing is unpublished: 40 mm over ~500 rows, so the detector's mm thresholds are plausible.
         (c / "dataset.json").write_text(json.dumps({"name": "real needle-free frames", "pixel_spacing_mm": [0.08, 0.08]}))
     return sets
+
+
+def negatives_folder(work: Path, train_sources: list[str]) -> Path:
+    """Real needle-free training frames: the training sources' train files with empty masks (never in (c))."""
+    from advseg.sim.backgrounds import LIBRARY, library_sources
+
+    out = work / "train_negatives"
+    if not (out / "dataset.json").exists():
+        (out / "images").mkdir(parents=True, exist_ok=True)
+        (out / "masks").mkdir(exist_ok=True)
+        meta = library_sources()
+        for src in train_sources:
+            for n in meta[src]["train"]:
+                img = cv2.imread(str(LIBRARY / src / "images" / n), cv2.IMREAD_GRAYSCALE)
+                stem = f"{src}__{Path(n).stem}"
+                cv2.imwrite(str(out / "images" / f"{stem}.png"), img)
+                cv2.imwrite(str(out / "masks" / f"{stem}.png"), np.zeros_like(img))
+        (out / "dataset.json").write_text(json.dumps({"name": "real needle-free training frames",
+                                                      "pixel_spacing_mm": [0.08, 0.08]}))
+    return out
 
 
 def pretrain_folder(work: Path, train_sources: list[str]) -> Path:
@@ -180,7 +204,7 @@ def main() -> None:
     sets = build_test_sets(work, train_sources, args.hold_out, args.size, args.real)
     py = sys.executable
     results: dict = {"recipes": {}, "train_sources": train_sources, "held_out_source": args.hold_out,
-                     "seeds": args.seeds, "epochs": args.epochs, "commit": git_commit(), "hardware": hardware(),
+                     "seeds": args.seeds, "epochs": args.epochs, "commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(),
                      "test_sets": {k: str(v) for k, v in sets.items()}}
     for recipe in args.recipes:
         per_seed = []
@@ -194,6 +218,8 @@ def main() -> None:
                          "generator.encoder=resnet18", f"epochs={args.pretrain_epochs}", f"seed={seed}",
                          f"paths.output_dir={pt_dir}", "overwrite=true"], work / f"pretrain-seed{seed}.log")
                 extra = [f"generator.init={pt_dir / 'pretrain.ckpt'}"]
+            if recipe.endswith("+neg"):
+                extra = [f"data.mix=[{{root:{negatives_folder(work, train_sources)},share:0.25,mine:true}}]"]
             wall = None
             budget = [] if recipe.startswith("quickstart") else [
                 "experiment=quickstart", "loss=dice_cl", f"phases.supervised_epochs={args.epochs}",

@@ -151,7 +151,7 @@ def main() -> None:
     test = test_folder(work, ref, last)
     py = sys.executable
     fnum = lambda fid: int(fid.rsplit("_f", 1)[1])  # noqa: E731
-    results: dict = {"commit": git_commit(), "hardware": hardware(), "seeds": args.seeds, "epochs": args.epochs,
+    results: dict = {"commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(), "seeds": args.seeds, "epochs": args.epochs,
                      "share": args.share, "finetune": FINETUNE, "frames": {
                          "first": [fnum(first[0]), fnum(first[-1])], "gap": [fnum(gap[0]), fnum(gap[-1])],
                          "last": [fnum(last[0]), fnum(last[-1])]}, "rows": []}

@@ -205,7 +205,7 @@ def main() -> None:
 
     n = results["bare"][0]["n"]
     report = {"refused": refused, "runs": results, "median": med, "frames": n, "video": str(video), "shape": list(shape),
-              "threads": args.threads, "agreement": agree, "commit": git_commit(), "hardware": hardware(),
+              "threads": args.threads, "agreement": agree, "commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(),
               "ckpt": str(ckpt), "target_fps": 30}
     labels = {"checkpoint": "`predict.py ckpt_path=` (PyTorch, checkpoint)",
               "onnx": "`predict.py model=` ONNX Runtime export (fp32)",

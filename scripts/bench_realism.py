@@ -134,7 +134,7 @@ def main() -> None:
     ref = build_test_sets(args.work, train_sources, args.hold_out, SIZE, args.real)["d_real_needle"]
     ids = frames_by_time(ref)
     cut = 2 * len(ids) // 3
-    results: dict = {"commit": git_commit(), "hardware": hardware(), "seeds": args.seeds, "patch": PATCH,
+    results: dict = {"commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(), "seeds": args.seeds, "patch": PATCH,
                      "size": SIZE, "frames": args.frames, "held_out_source": args.hold_out, "rows": []}
     for needle in (True, False):
         rng = np.random.default_rng(100)

@@ -122,3 +122,12 @@ def test_import_writes_raw_frames_with_mapped_masks_and_skips_unoutlined(tmp_pat
         assert np.abs(image.astype(int) - raws[int(r["frame"])]).mean() < 4
     with pytest.raises(FileExistsError):  # a second import does not replace the first unasked
         import_outlined(tmp_path / "copy.mp4", tmp_path / "raw.mp4", tmp_path / "ref")
+
+
+def test_a_raw_recording_without_a_depth_ruler_is_named_and_nothing_is_written(tmp_path):
+    raw = [np.full(RAW_SHAPE, 60, np.uint8) for _ in range(3)]  # no ruler dots: the spacing cannot be read
+    _write(tmp_path / "raw.mp4", raw)
+    _write(tmp_path / "copy.mp4", [_copy(f, "closed") for f in raw])
+    with pytest.raises(SourceError, match=r"raw\.mp4: no depth ruler found"):
+        import_outlined(tmp_path / "copy.mp4", tmp_path / "raw.mp4", tmp_path / "out")
+    assert not (tmp_path / "out").exists()

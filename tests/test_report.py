@@ -163,3 +163,26 @@ def test_fewshot_benchmark_splits_by_time_and_labels_the_reference_axis(tmp_path
     md = (tmp_path / "fewshot.md").read_text()
     assert "frames 16-154" in md and "frames 294-447" in md and "2.3 s" in md
     assert "| 10 | 1.025 +- 0.035 |" in md and "| 0 | 0.025 +- 0.035 |" in md
+
+
+def test_a_benchmark_rerun_is_not_dirty_from_the_results_it_rewrote(tmp_path):
+    import subprocess
+
+    from advseg.provenance import git_commit
+
+    def git(*a):
+        subprocess.run(["git", "-C", str(tmp_path), *a], check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "benchmarks").mkdir()
+    (tmp_path / "benchmarks" / "x.md").write_text("old\n")
+    (tmp_path / "code.py").write_text("a = 1\n")
+    git("add", "-A")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "c")
+    clean = git_commit(tmp_path)
+    assert len(clean) == 40 and "+" not in clean
+    (tmp_path / "benchmarks" / "x.md").write_text("new\n")
+    assert git_commit(tmp_path) == clean + "+dirty"
+    assert git_commit(tmp_path, ignore=("benchmarks/",)) == clean
+    (tmp_path / "code.py").write_text("a = 2\n")
+    assert git_commit(tmp_path, ignore=("benchmarks/",)) == clean + "+dirty"

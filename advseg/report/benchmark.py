@@ -50,7 +50,9 @@ def provenance(script: str, argv: list[str] | None = None, threads: int | None =
     hw = hardware()
     if threads is not None:
         hw["cpu_threads"] = threads
-    return {"command": " ".join(["python", script, *map(shlex.quote, args)]), "commit": git_commit(), "hardware": hw}
+    # The results files a benchmark run rewrites do not make the code it measured dirty.
+    return {"command": " ".join(["python", script, *map(shlex.quote, args)]), "commit": git_commit(ignore=("benchmarks/",)),
+            "hardware": hw}
 
 
 def produced_by(prov: dict[str, Any]) -> str:

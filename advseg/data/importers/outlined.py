@@ -157,8 +157,11 @@ def import_outlined(copy_video: str | Path, raw_video: str | Path, out: str | Pa
     spacing is read off the raw frames' depth ruler.
     """
     raw, copy = _frames(raw_video, grey=True), _frames(copy_video, grey=False)  # each decoded once
+    try:
+        spacing = ruler_spacing_mm(raw[0])
+    except SourceError as e:
+        raise SourceError(f"{raw_video}: {e} (its first frame)") from None
     reg = register_recordings(raw, [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in copy])
-    spacing = ruler_spacing_mm(raw[0])
     stem = Path(raw_video).stem
 
     def frames():
