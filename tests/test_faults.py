@@ -169,6 +169,20 @@ def test_nonsense_setting_on_the_command_line_exits_2_before_any_work(tmp_path):
     assert_one_line(proc, "n_trials=-1")
 
 
+def test_bad_training_settings_are_refused_before_lightning_is_imported(tmp_path):
+    """The light check runs on the composed config first: one line, exit 2, no folder, no Lightning import."""
+    out = tmp_path / "r"
+    proc = subprocess.run([sys.executable, "-X", "importtime", str(ROOT / "scripts" / "train.py"), "data.batch_size=0",
+                           f"paths.output_dir={out}"], capture_output=True, text=True, env=ENV, timeout=300)
+    assert proc.returncode == 2
+    errors = [ln for ln in proc.stderr.splitlines() if not ln.startswith("import time:")]
+    assert errors == ["error: data.batch_size=0: must be an integer >= 1"], errors
+    imported = {ln.split("|")[-1].strip() for ln in proc.stderr.splitlines() if ln.startswith("import time:")}
+    assert "advseg.data.normalise" in imported  # validate's own import: the check ran in this process
+    assert not any(m == "lightning" or m.startswith("lightning.") for m in imported)
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("spacing", ["Infinity", "true", "[1, true]", "[0.1, -0.1]"])
 def test_non_finite_or_boolean_spacing_is_named(sim_dataset, tmp_path, spacing):
     root = tmp_path / "ds"

@@ -15,6 +15,9 @@ from ..config import CONFIG_DIR
 from ..jobs.schemas import register_schemas
 
 EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_JOBS_FAILED = 2, 130, 1
+# Checks a verb's composed config gets before its (heavy) module is imported: bad settings are one
+# line within seconds, not after Lightning and torch have loaded. The verb checks again itself.
+LIGHT_CHECKS = {"train": "advseg.training.validate:validate_train_config"}
 
 
 class BadInput(Exception):
@@ -56,6 +59,13 @@ def precheck(config_name: str, overrides: list[str]) -> Path | None:
         msg = (one_line(e) + detail).replace(" Set the environment variable HYDRA_FULL_ERROR=1 for a complete stack trace.", "")
         print(f"error: {msg}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
+    if config_name in LIGHT_CHECKS:
+        module, _, name = LIGHT_CHECKS[config_name].partition(":")
+        try:
+            getattr(importlib.import_module(module), name)(cfg)
+        except ValueError as e:  # ConfigError: the key and the value
+            print(f"error: {one_line(e)}", file=sys.stderr)
+            sys.exit(EXIT_BAD_INPUT)
     try:
         out = Path(str(cfg.paths.output_dir))
     except Exception:  # no paths node, or an unresolvable one: nothing to tidy

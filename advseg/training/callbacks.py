@@ -14,8 +14,8 @@ from lightning.pytorch.callbacks import Callback, Checkpoint
 from lightning.pytorch.loggers import TensorBoardLogger
 
 from ..jsonio import write_json
+from .validate import SELECT_RULES
 
-SELECT_RULES = ("last_phase", "supervised", "adversarial", "overall")
 
 
 class PhaseBest(Checkpoint):

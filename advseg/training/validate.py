@@ -12,7 +12,6 @@ from omegaconf import DictConfig
 from ..config import ConfigError, check_number, check_size, select, to_plain
 from ..data.crop import CROP_MODES
 from ..data.normalise import NORMALISATIONS
-from .callbacks import SELECT_RULES
 
 # What a run folder's own config.yaml may instantiate on a resume without trust_run_config=true: a
 # run folder is data someone may have sent; only the command line and the project's configs are code.
@@ -35,6 +34,9 @@ def untrusted_targets(node: Any, key: str = "") -> list[tuple[str, str]]:
             found += untrusted_targets(v, f"{key}[{i}]")
     return found
 
+
+# Which phase's best checkpoint best.ckpt links to (checkpoint.select); callbacks.PhaseBest applies it.
+SELECT_RULES = ("last_phase", "supervised", "adversarial", "overall")
 
 # Keys the validation loop logs (val/<k>); ``monitor`` must be one of them.
 MONITOR_KEYS = ("val/iou", "val/dice", "val/recall", "val/precision", "val/marked_empty_frames", "val/loss")
