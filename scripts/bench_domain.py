@@ -66,7 +66,7 @@ def build_test_sets(work: Path, train_sources: list[str], held: str, size: int, 
     (d) the real recording with its reference outlines."""
     from advseg.data.importers.outlined import import_outlined
     from advseg.sim import SimConfig, simulate_spec
-    from advseg.sim.backgrounds import LIBRARY, library_sources
+    from advseg.sim.backgrounds import library_sources
 
     spec = {"n_sweeps": 6, "frames_per_sweep": 10, "image_size": [size, size], "seed": 5000, "mode": "insertion"}
     sets = {"a_sim": work / "test_a_sim", "b_heldout_source": work / f"test_b_{held}",
@@ -80,41 +80,38 @@ def build_test_sets(work: Path, train_sources: list[str], held: str, size: int, 
         sim.background.sources, sim.background.split = [held], "all"
         sim.background.no_needle_fraction = 0.0
         simulate_spec(sets["b_heldout_source"], sim, {**spec, "composite_fraction": 1.0})
-    c = sets["c_real_needle_free"]
-    if not (c / "dataset.json").exists():
-        (c / "images").mkdir(parents=True, exist_ok=True)
-        (c / "masks").mkdir(exist_ok=True)
-        meta = library_sources()
-        for src in train_sources + [held]:
-            names = meta[src]["held_out"] if src != held else meta[src]["train"] + meta[src]["held_out"]
-            for n in names:
-                img = cv2.imread(str(LIBRARY / src / "images" / n), cv2.IMREAD_GRAYSCALE)
-                stem = f"{src}__{Path(n).stem}"
-                cv2.imwrite(str(c / "images" / f"{stem}.png"), img)
-                cv2.imwrite(str(c / "masks" / f"{stem}.png"), np.zeros_like(img))
-        # Spacing is unpublished: 40 mm over ~500 rows, so the detector's mm thresholds are plausible.
-        (c / "dataset.json").write_text(json.dumps({"name": "real needle-free frames", "pixel_spacing_mm": [0.08, 0.08]}))
+    meta = library_sources()
+    needle_free_folder(sets["c_real_needle_free"], "real needle-free frames",
+                       {src: meta[src]["held_out"] if src != held else meta[src]["train"] + meta[src]["held_out"]
+                        for src in train_sources + [held]})
     return sets
 
 
-def negatives_folder(work: Path, train_sources: list[str]) -> Path:
-    """Real needle-free training frames: the training sources' train files with empty masks (never in (c))."""
-    from advseg.sim.backgrounds import LIBRARY, library_sources
+def needle_free_folder(out: Path, name: str, picks: dict[str, list[str]]) -> Path:
+    """A dataset folder of background-library frames (``picks``: source -> file names) with empty masks."""
+    from advseg.sim.backgrounds import LIBRARY
 
-    out = work / "train_negatives"
     if not (out / "dataset.json").exists():
         (out / "images").mkdir(parents=True, exist_ok=True)
         (out / "masks").mkdir(exist_ok=True)
-        meta = library_sources()
-        for src in train_sources:
-            for n in meta[src]["train"]:
+        for src, names in picks.items():
+            for n in names:
                 img = cv2.imread(str(LIBRARY / src / "images" / n), cv2.IMREAD_GRAYSCALE)
                 stem = f"{src}__{Path(n).stem}"
                 cv2.imwrite(str(out / "images" / f"{stem}.png"), img)
                 cv2.imwrite(str(out / "masks" / f"{stem}.png"), np.zeros_like(img))
-        (out / "dataset.json").write_text(json.dumps({"name": "real needle-free training frames",
-                                                      "pixel_spacing_mm": [0.08, 0.08]}))
+        # Spacing is unpublished: 40 mm over ~500 rows, so the detector's mm thresholds are plausible.
+        (out / "dataset.json").write_text(json.dumps({"name": name, "pixel_spacing_mm": [0.08, 0.08]}))
     return out
+
+
+def negatives_folder(work: Path, train_sources: list[str]) -> Path:
+    """Real needle-free training frames: the training sources' train files with empty masks (never in (c))."""
+    from advseg.sim.backgrounds import library_sources
+
+    meta = library_sources()
+    return needle_free_folder(work / "train_negatives", "real needle-free training frames",
+                              {src: meta[src]["train"] for src in train_sources})
 
 
 def pretrain_folder(work: Path, train_sources: list[str]) -> Path:

@@ -42,7 +42,7 @@ def run_gradcam(cfg: DictConfig) -> dict:
         ids = ids[: int(cfg.n_frames)]
     rows, scores, no_pred = [], [], []
     for ckpt, label in zip(ckpts, labels):
-        seg = SegmenterOptions.from_config(cfg, ckpt_path=str(ckpt), model=None).build()
+        seg = SegmenterOptions.from_config(cfg, ckpt_path=str(ckpt)).build()
         layer = cfg.get("target_layer") or default_target_layer(seg.generator)
         cells = []
         for fid in ids:
