@@ -128,6 +128,16 @@ def pretrain_folder(work: Path, train_sources: list[str]) -> Path:
     return out
 
 
+def recipe_overrides(recipe: str, seed: int, work: Path, train_sources: list[str]) -> list[str]:
+    """``train.py`` overrides of a quickstart-budget recipe for one seed (training sources only, no logger)."""
+    extra = []
+    if recipe.endswith("+neg"):
+        extra = [f"data.mix=[{{root:{negatives_folder(work, train_sources)},share:0.25,mine:true}}]"]
+    return [*RECIPES[recipe], f"seed={seed}", f"data.simulate.seed={seed}",
+            f"sim.background.sources={_sources_list(train_sources)}", "sim.background.split=train",
+            f"paths.data_dir={work / 'data'}", "logger=none", "trainer.enable_progress_bar=false", *extra]
+
+
 def run(cmd: list[str], log: Path) -> float:
     t0 = time.time()
     with log.open("w") as f:
@@ -215,8 +225,6 @@ def main() -> None:
                          "generator.encoder=resnet18", f"epochs={args.pretrain_epochs}", f"seed={seed}",
                          f"paths.output_dir={pt_dir}", "overwrite=true"], work / f"pretrain-seed{seed}.log")
                 extra = [f"generator.init={pt_dir / 'pretrain.ckpt'}"]
-            if recipe.endswith("+neg"):
-                extra = [f"data.mix=[{{root:{negatives_folder(work, train_sources)},share:0.25,mine:true}}]"]
             wall = None
             budget = [] if recipe.startswith("quickstart") else [
                 "experiment=quickstart", "loss=dice_cl", f"phases.supervised_epochs={args.epochs}",
@@ -224,10 +232,8 @@ def main() -> None:
                 f"data.simulate.frames_per_sweep={args.frames}", f"data.simulate.image_size=[{args.size},{args.size}]",
                 f"data.image_size=[{args.size},{args.size}]"]
             if not (run_dir / "checkpoints" / "best.ckpt").exists():
-                wall = run([py, "scripts/train.py", *budget, *RECIPES[recipe], f"seed={seed}", f"data.simulate.seed={seed}",
-                            f"sim.background.sources={_sources_list(train_sources)}", "sim.background.split=train",
-                            f"paths.data_dir={work / 'data'}", f"paths.output_dir={run_dir}", "logger=none",
-                            "trainer.enable_progress_bar=false", *extra], work / f"{recipe}-seed{seed}.log")
+                wall = run([py, "scripts/train.py", *budget, *recipe_overrides(recipe, seed, work, train_sources),
+                            f"paths.output_dir={run_dir}", *extra], work / f"{recipe}-seed{seed}.log")
             ckpt = run_dir / "checkpoints" / "best.ckpt"
             scores = {name: score(ckpt, root, run_dir / f"eval_{name}") for name, root in sets.items()}
             scores["d_real_needle_bn"] = score(ckpt, sets["d_real_needle"], run_dir / "eval_d_real_needle_bn", "bn")

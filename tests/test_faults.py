@@ -170,7 +170,7 @@ def test_nonsense_setting_on_the_command_line_exits_2_before_any_work(tmp_path):
 
 
 def test_bad_training_settings_are_refused_before_lightning_is_imported(tmp_path):
-    """The light check runs on the composed config first: one line, exit 2, no folder, no Lightning import."""
+    """The light check runs on the composed config first: one line, exit 2, no folder, no Lightning or torch import."""
     out = tmp_path / "r"
     proc = subprocess.run([sys.executable, "-X", "importtime", str(ROOT / "scripts" / "train.py"), "data.batch_size=0",
                            f"paths.output_dir={out}"], capture_output=True, text=True, env=ENV, timeout=300)
@@ -180,6 +180,7 @@ def test_bad_training_settings_are_refused_before_lightning_is_imported(tmp_path
     imported = {ln.split("|")[-1].strip() for ln in proc.stderr.splitlines() if ln.startswith("import time:")}
     assert "advseg.data.normalise" in imported  # validate's own import: the check ran in this process
     assert not any(m == "lightning" or m.startswith("lightning.") for m in imported)
+    assert "torch" not in imported  # composing the config (register_schemas) needs no torch either
     assert not out.exists()
 
 

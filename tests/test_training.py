@@ -253,3 +253,89 @@ def test_training_learns_a_tiny_model_fits_its_own_frames(learned_run):
             for i in splits["train"]]
     assert len(ious) == 9 and min(ious) >= 0.9, ious
     assert _metrics(run)["epochs_run"] == 16
+
+
+def _target_frames(folder: Path, n: int = 6) -> Path:
+    """Unlabelled 'real' frames: a plain PNG folder, no masks, another size than the training frames."""
+    import cv2
+    import numpy as np
+
+    folder.mkdir(parents=True)
+    rng = np.random.default_rng(5)
+    for i in range(n):
+        img = cv2.GaussianBlur(rng.integers(0, 255, (90, 110), dtype=np.uint8), (5, 5), 0)
+        cv2.line(img, (5, 80), (100, 20 + 5 * i), 255, 2)  # a bright line the labelled frames never show
+        cv2.imwrite(str(folder / f"t{i}.png"), img)
+    return folder
+
+
+@pytest.mark.slow
+def test_unlabelled_frames_reach_phase_two_only_through_the_adversarial_term(sim_dataset, tmp_path):
+    """data.unlabelled (output-space adaptation): phase 2 runs the generator on the target frames and the
+    discriminator judges those predictions (train/d_fake_target). With lambda_Adv = 0, the control, the
+    generator's weights equal the same run's without target frames, while its batch-norm statistics do not
+    (the target frames pass through in training mode); with lambda_Adv > 0 the weights differ too."""
+    target = _target_frames(tmp_path / "target")
+    common = ("debug=fast", "logger=csv", "trainer.limit_train_batches=2", "phases.supervised_epochs=0",
+              "phases.adversarial_epochs=1")
+    state = {}
+    for lam in (0.0, 0.1):
+        for with_target in (False, True):
+            out = tmp_path / f"lam{lam}-{with_target}"
+            extra = [f"data.unlabelled={target}"] if with_target else []
+            train(make_cfg(out, sim_dataset, *common, f"loss.terms.adversarial.weight={lam}", *extra))
+            m = _metrics(out)
+            assert m["global_step"] == 4  # 2 batches, a G and a D step each
+            ck = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+            header = (out / "csv" / "metrics.csv").read_text().splitlines()[0].split(",")
+            state[lam, with_target] = ({k[len("generator."):]: v for k, v in ck["state_dict"].items()
+                                        if k.startswith("generator.")}, header)
+    params = lambda sd: {k: v for k, v in sd.items() if "running_" not in k and "num_batches" not in k}  # noqa: E731
+    stats = lambda sd: {k: v for k, v in sd.items() if "running_" in k}  # noqa: E731
+    for lam in (0.0, 0.1):
+        assert {"train/adversarial_target", "train/d_fake_target"} <= set(state[lam, True][1])
+        assert "train/adversarial_target" not in state[lam, False][1]
+    a, b = state[0.0, False][0], state[0.0, True][0]
+    for k, v in params(a).items():
+        torch.testing.assert_close(b[k], v, rtol=0, atol=0, msg=k)
+    assert any(not torch.equal(a[k], b[k]) for k in stats(a))
+    c, d = state[0.1, False][0], state[0.1, True][0]
+    assert any(not torch.equal(c[k], d[k]) for k in params(c))
+
+
+def test_unlabelled_frames_are_refused_by_name(sim_dataset, tmp_path):
+    """data.unlabelled without a phase 2, an evaluation-only folder, colour and unreadable frames: one
+    message naming the key, the file or both; the combined batch has both streams of equal length."""
+    import cv2
+    import numpy as np
+
+    from advseg.config import ConfigError
+    from advseg.data.datamodule import NeedleDataModule
+    from advseg.data.format import DatasetError
+    from advseg.training.validate import validate_train_config
+
+    target = _target_frames(tmp_path / "target", n=3)
+    with pytest.raises(ConfigError, match=r"data.unlabelled=.*phases.adversarial_epochs=0"):
+        validate_train_config(make_cfg(tmp_path / "r", sim_dataset, "phases.adversarial_epochs=0",
+                                       f"data.unlabelled={target}"))
+    ref = tmp_path / "ref"
+    (ref / "images").mkdir(parents=True)
+    cv2.imwrite(str(ref / "images" / "a.png"), np.zeros((20, 20), np.uint8))
+    (ref / "dataset.json").write_text(json.dumps({"pixel_spacing_mm": [0.1, 0.1], "evaluation_only": True}))
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    cv2.imwrite(str(bad / "c.png"), np.dstack([np.zeros((20, 20), np.uint8), np.full((20, 20), 200, np.uint8),
+                                               np.zeros((20, 20), np.uint8)]))
+    (bad / "d.png").write_bytes(b"not a png")
+    for folder, pattern in ((ref, "evaluation_only"), (bad, r"c\.png: colour(.|\n)*d\.png"),
+                            (tmp_path / "none", "no such folder")):
+        dm = NeedleDataModule(sim_dataset, (64, 64), batch_size=4, unlabelled=folder, splits_out=None)
+        with pytest.raises((ValueError, FileNotFoundError), match=pattern) as e:
+            dm.setup()
+        assert "data.unlabelled" in str(e.value) or isinstance(e.value, DatasetError)
+    dm = NeedleDataModule(sim_dataset, (64, 64), batch_size=4, unlabelled=target, epoch_samples=10)
+    dm.setup()
+    loaders = dm.train_dataloader()
+    assert len(loaders["labelled"]) == len(loaders["unlabelled"]) == 3  # 10 draws each, batches of 4
+    batch = next(iter(loaders["unlabelled"]))
+    assert batch["image"].shape == (4, 1, 64, 64) and set(batch) == {"image"}

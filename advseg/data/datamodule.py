@@ -9,7 +9,7 @@ from typing import Any, Sequence
 import lightning.pytorch as pl
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset, Sampler
+from torch.utils.data import DataLoader, Dataset
 
 from .augment import build_augmentation
 from .check import check_dataset
@@ -25,71 +25,14 @@ from .format import (
 )
 from .letterbox import Letterbox
 from .normalise import normalise
+from .sampling import EpochSampler, item_seed
 from .splits import load_splits, make_splits, save_splits, sweep_of
+from .unlabelled import UnlabelledFrames, prepare_unlabelled
 
 
 def frame_modes(root: Path) -> dict[str, str]:
     """Frame id -> its kind from the manifest (insertion, transverse, composite); empty without one."""
     return {r["id"]: r.get("mode", "") for r in (read_manifest(root) or []) if "id" in r}
-
-
-def item_seed(seed: int, epoch: int, index: int) -> int:
-    """Augmentation seed of one item in one epoch."""
-    return int(np.random.SeedSequence([seed, epoch, index]).generate_state(1)[0])
-
-
-class EpochSampler(Sampler[int]):
-    """Shuffles with a permutation seeded by (seed, epoch) and yields ``epoch * n + index``.
-
-    Encoding the epoch in the key lets the dataset seed augmentation per (epoch, item) even inside
-    persistent worker processes. Under torch.distributed each rank takes every world-size-th item
-    of the same permutation (padded to equal length).
-
-    ``samples`` (shuffled only): an epoch is the next ``samples`` items of an endless stream of
-    permutations (one per pass, seeded by (seed, pass)), so every frame is drawn once before any
-    is drawn again, and an epoch's length no longer grows with the dataset (nnU-Net's fixed
-    iterations per epoch).
-    """
-
-    def __init__(self, n: int, seed: int = 0, shuffle: bool = True, samples: int | None = None):
-        self.n, self.seed, self.shuffle, self.epoch = int(n), int(seed), shuffle, 0
-        self.samples = int(samples) if samples is not None and shuffle else None
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = int(epoch)
-
-    def _shard(self) -> tuple[int, int]:
-        dist = torch.distributed
-        if dist.is_available() and dist.is_initialized():
-            return dist.get_rank(), dist.get_world_size()
-        return 0, 1
-
-    def _order(self) -> np.ndarray:
-        if not self.shuffle:
-            return np.arange(self.n)
-        if self.samples is None:
-            return np.random.default_rng([self.seed, self.epoch]).permutation(self.n)
-        start = self.epoch * self.samples
-        passes = range(start // self.n, (start + self.samples - 1) // self.n + 1)
-        stream = np.concatenate([np.random.default_rng([self.seed, 1 << 20, p]).permutation(self.n) for p in passes])
-        first = passes[0] * self.n
-        return stream[start - first:start - first + self.samples]
-
-    @property
-    def per_epoch(self) -> int:
-        return self.n if self.samples is None else self.samples
-
-    def __iter__(self):
-        rank, world = self._shard()
-        order = self._order()
-        if world > 1:
-            total = -(-self.per_epoch // world) * world
-            order = np.resize(order, total)[rank::world]
-        return iter((self.epoch * self.n + order).tolist())
-
-    def __len__(self) -> int:
-        rank, world = self._shard()
-        return -(-self.per_epoch // world) if world > 1 else self.per_epoch
 
 
 class NeedleDataset(Dataset):
@@ -258,7 +201,9 @@ class NeedleDataModule(pl.LightningDataModule):
     ``splits_file`` re-uses saved splits; otherwise they are made from the seed and written to
     ``splits_out``. A separate ``test_root`` folder, when given, is the test split. ``mix`` adds
     other folders to training only (:class:`MixedDataset`): real needle-free frames, a few labelled
-    frames of the user's own recording.
+    frames of the user's own recording. ``unlabelled`` (a folder of frames, no masks) adds a second
+    training stream for phase 2's output-space adaptation: each training batch is then
+    ``{"labelled": batch, "unlabelled": {"image": ...}}``, both streams of equal length per epoch.
     """
 
     def __init__(
@@ -282,8 +227,10 @@ class NeedleDataModule(pl.LightningDataModule):
         crop: str = "none",
         epoch_samples: int | None = None,
         mix: Sequence[dict] | None = None,
+        unlabelled: str | Path | None = None,
     ):
         super().__init__()
+        self.unlabelled = Path(unlabelled) if unlabelled else None
         self.mix = parse_mix(mix)
         if epoch_samples is not None and (isinstance(epoch_samples, bool) or not isinstance(epoch_samples, int)
                                           or epoch_samples < 1):
@@ -340,6 +287,9 @@ class NeedleDataModule(pl.LightningDataModule):
             "train": train,
             "val": mk(self.root, self.splits["val"]),
         }
+        if self.unlabelled is not None:
+            frames = prepare_unlabelled(self.unlabelled, self.letterbox, self.crop, self.normalisation, "data.unlabelled")
+            self.datasets["unlabelled"] = UnlabelledFrames(frames, aug, self.seed)
         if self.test_root is not None:
             self.datasets["test"] = mk(self.test_root, sorted(list_stems(self.test_root / IMAGE_DIR)))
         else:
@@ -349,12 +299,12 @@ class NeedleDataModule(pl.LightningDataModule):
     def pixel_spacing_mm(self) -> tuple[float, float]:
         return self.info.pixel_spacing_mm if self.info else (1.0, 1.0)
 
-    def _loader(self, split: str, shuffle: bool) -> DataLoader:
+    def _loader(self, split: str, shuffle: bool, samples: int | None = None, seed: int | None = None) -> DataLoader:
         ds = self.datasets[split]
-        samples = self.epoch_samples if split == "train" else None
-        sampler = EpochSampler(len(ds), self.seed, shuffle, samples)
+        samples = self.epoch_samples if split == "train" else samples
+        sampler = EpochSampler(len(ds), self.seed if seed is None else seed, shuffle, samples)
         # A last training batch of one breaks BatchNorm in training mode (e.g. DeepLabV3+'s pooling branch).
-        drop_last = split == "train" and len(sampler) > 1 and len(sampler) % self.batch_size == 1
+        drop_last = split in ("train", "unlabelled") and len(sampler) > 1 and len(sampler) % self.batch_size == 1
         return DataLoader(
             ds,
             batch_size=self.batch_size,
@@ -389,8 +339,13 @@ class NeedleDataModule(pl.LightningDataModule):
                           f"frames of {self.root}", stacklevel=2)
         return share
 
-    def train_dataloader(self) -> DataLoader:
-        return self._loader("train", shuffle=True)
+    def train_dataloader(self) -> DataLoader | dict[str, DataLoader]:
+        main = self._loader("train", shuffle=True)
+        if "unlabelled" not in self.datasets:
+            return main
+        # As many unlabelled draws as labelled ones, so both streams end together every epoch.
+        target = self._loader("unlabelled", shuffle=True, samples=len(main.sampler), seed=self.seed + 1)
+        return {"labelled": main, "unlabelled": target}
 
     def val_dataloader(self) -> DataLoader:
         return self._loader("val", shuffle=False)

@@ -3,6 +3,9 @@
 Phase 1 (``supervised_epochs``): the generator alone on L_Seg (Eq. 3), Adam lr 1e-4.
 Phase 2 (``adversarial_epochs``): alternating updates, the generator on L_Gen (Eq. 5) and the
 discriminator on L_Adv (Eq. 4), Adam lr 5e-5 and 1e-5, both halved every 8 epochs.
+With unlabelled target frames (``data.unlabelled``, output-space adaptation as in AdaptSegNet), the
+discriminator also calls the generator's predictions on those frames fake, and the generator's
+adversarial term includes fooling it on them (weight lambda_Adv, so lambda_Adv = 0 is the control).
 Optimizers and schedulers are ``_target_`` configs (:mod:`advseg.training.optim`).
 
 Manual optimisation throughout (Lightning's ``global_step`` counts optimizer steps, so it grows
@@ -165,6 +168,9 @@ class AdvSegModule(pl.LightningModule):
                 sched.step()
 
     def training_step(self, batch: dict, batch_idx: int) -> None:
+        target = None
+        if "labelled" in batch:  # data.unlabelled: {"labelled": ..., "unlabelled": ...}
+            batch, target = batch["labelled"], batch["unlabelled"]["image"].contiguous(memory_format=self.memory_format)
         x, y = self._inputs(batch)
         opt_sup, opt_g, opt_d = self.optimizers()
         n = x.shape[0]
@@ -184,8 +190,13 @@ class AdvSegModule(pl.LightningModule):
             seg, parts = self.seg_loss(logits, y)
             fake_logits = self._d(torch.sigmoid(logits), x)
             adv = generator_adversarial_loss(fake_logits)
+            extra = {}
+            if target is not None:
+                logits_t = self.generator(target)
+                extra["adversarial_target"] = generator_adversarial_loss(self._d(torch.sigmoid(logits_t), target))
+                adv = adv + extra["adversarial_target"]
             total = seg + self.lambda_adv * adv
-            self._check_finite({"total": total, "adversarial": adv, **parts})
+            self._check_finite({"total": total, "adversarial": adv, **extra, **parts})
             self._update(opt_g, total, self.generator.parameters())
             self.untoggle_optimizer(opt_g)
         probs = torch.sigmoid(logits).detach()
@@ -193,6 +204,10 @@ class AdvSegModule(pl.LightningModule):
             self.toggle_optimizer(opt_d)
             real_logits = self._d(self.real_masks(y), x)
             fake_logits = self._d(probs, x)
+            if target is not None:  # the target frames' predictions are fake too, beside the labelled ones
+                fake_t = self._d(torch.sigmoid(logits_t).detach(), target)
+                extra["d_fake_target"] = torch.sigmoid(fake_t).mean().detach()
+                fake_logits = torch.cat([fake_logits, fake_t])
             d_loss = discriminator_loss(real_logits, fake_logits, self.real_label)
             self._check_finite({"discriminator": d_loss})
             self._update(opt_d, d_loss, self.discriminator.parameters())
@@ -201,6 +216,7 @@ class AdvSegModule(pl.LightningModule):
         logs.update({"train/seg": seg.detach(), "train/adversarial": adv.detach(), "train/d_loss": d_loss.detach(),
                      "train/d_real": torch.sigmoid(real_logits).mean().detach(),
                      "train/d_fake": torch.sigmoid(fake_logits).mean().detach()})
+        logs.update({f"train/{k}": v.detach() for k, v in extra.items()})
         self.log_dict(logs, on_epoch=True, on_step=False, batch_size=n)
         self.log("train/loss", total.detach(), on_epoch=True, on_step=False, prog_bar=True, batch_size=n)
 

@@ -21,10 +21,9 @@ from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader, Dataset
 
 from ..config import ConfigError, check_number, check_size, to_dict
-from ..data.crop import CROP_MODES, find_imaging_region
-from ..data.normalise import normalise
-from ..data.format import DatasetError, frame_folder, is_colour, read_png
+from ..data.crop import CROP_MODES
 from ..data.letterbox import Letterbox
+from ..data.unlabelled import prepare_unlabelled
 from ..jsonio import write_json
 from ..models import build_generator
 
@@ -32,33 +31,8 @@ log = logging.getLogger(__name__)
 
 
 def load_unlabelled(root: Path, letterbox: Letterbox, crop: str) -> list[np.ndarray]:
-    """The PNG frames of ``root/images/`` (a dataset folder) or ``root/``, each decoded once, checked (the
-    unreadable and colour ones are named together) and prepared as the network sees them: cropped to
-    the imaging field (``crop=auto``), min-max normalised, letterboxed."""
-    if not root.is_dir():
-        raise FileNotFoundError(f"data.root={root}: no such folder")
-    folder, files = frame_folder(root)
-    if not files:
-        raise DatasetError(folder, [f"{folder}: no PNG frames"], what="pretraining folder")
-    problems, frames = [], []
-    for p in files:
-        try:
-            img = read_png(p)
-        except ValueError as e:
-            problems.append(str(e))
-            continue
-        if is_colour(img):
-            problems.append(f"{p}: colour image; B-mode frames are grayscale")
-            continue
-        img = img if img.ndim == 2 else img[..., 0]
-        if crop == "auto":
-            img = find_imaging_region(img).crop(img)
-        x = normalise(img, "minmax")
-        lp = letterbox.params(x.shape)
-        frames.append(letterbox.pad(letterbox.resize(x, lp), lp).astype(np.float32))
-    if problems:
-        raise DatasetError(folder, problems, what="pretraining folder")
-    return frames
+    """The frames of ``root`` as the network sees them, padded (:func:`advseg.data.unlabelled.prepare_unlabelled`)."""
+    return [letterbox.pad(x, lp) for x, lp in prepare_unlabelled(root, letterbox, crop)]
 
 
 class MaskedFrames(Dataset):

@@ -37,11 +37,12 @@ from .validate import protected_differences, untrusted_targets, validate_train_c
 
 log = logging.getLogger(__name__)
 DATAMODULE_KEYS = ("root", "test_root", "image_size", "multiple", "batch_size", "num_workers", "val_fraction",
-                   "test_fraction", "n_folds", "fold", "seed", "normalisation", "splits_file", "crop", "epoch_samples", "mix")
+                   "test_fraction", "n_folds", "fold", "seed", "normalisation", "splits_file", "crop", "epoch_samples", "mix",
+                   "unlabelled")
 # What a resume may not change: the model, its losses and phases, the data and the splits.
 PROTECTED = ("generator", "discriminator", "loss", "phases", "sim", "augment", "seed", "data.root", "data.test_root",
              "data.image_size", "data.multiple", "data.val_fraction", "data.test_fraction", "data.n_folds", "data.fold",
-             "data.seed", "data.normalisation", "data.simulate", "data.source", "data.crop", "data.mix")
+             "data.seed", "data.normalisation", "data.simulate", "data.source", "data.crop", "data.mix", "data.unlabelled")
 RUN_MARKERS = ("metrics.json", "checkpoints/last.ckpt")
 
 

@@ -68,6 +68,12 @@ def validate_train_config(cfg: DictConfig) -> None:
     check_number("phases.adversarial_epochs", select(cfg, "phases.adversarial_epochs"), low=0, integer=True)
     if int(cfg.phases.supervised_epochs) + int(cfg.phases.adversarial_epochs) == 0:
         raise ConfigError("phases.supervised_epochs=0 and phases.adversarial_epochs=0: nothing would be trained")
+    unlabelled = select(data, "unlabelled")
+    if unlabelled is not None and (not isinstance(unlabelled, str) or not unlabelled.strip()):
+        raise ConfigError(f"data.unlabelled={unlabelled!r}: must be null or a folder of frames")
+    if unlabelled and int(cfg.phases.adversarial_epochs) == 0:
+        raise ConfigError(f"data.unlabelled={unlabelled}: only phase 2 uses unlabelled frames, and "
+                          "phases.adversarial_epochs=0")
     for k in ("g_steps", "d_steps"):
         check_number(f"phases.{k}", select(cfg, f"phases.{k}", 1), low=1, integer=True)
     for name, term in (to_plain(select(cfg, "loss.terms")) or {}).items():

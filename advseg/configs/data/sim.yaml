@@ -7,6 +7,7 @@ multiple: 32
 batch_size: 8
 epoch_samples: null      # training frames per epoch (null: all); an int draws the next N of a shuffled stream
 mix: []                  # more training folders, each a share of every epoch: [{root: DIR, share: 0.25}] (README "Real needles")
+unlabelled: null         # unlabelled target frames (PNG folder): phase 2 adapts to them in output space (README "Real needles")
 num_workers: 0
 val_fraction: 0.2        # of sweeps, not frames (the paper's 8:2)
 test_fraction: 0.0
