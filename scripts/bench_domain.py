@@ -4,7 +4,8 @@ Recipes:
   quickstart     the quickstart experiment as it is (both phases, its own data and epochs)
   quickstart+real  the same with composites rendered like the real recording (speckle-sized PSF, gaps, 3 blends)
   quickstart+real+neg  the same, a quarter of every epoch real needle-free frames (the training sources'
-                 train files, empty masks), drawn by hard-negative mining (data.mix mine: true)
+                 train files, empty masks), drawn by hard-negative mining (data.mix mine: true), and
+                 Dice pooled over the batch (loss.terms.dice.reduction=batch)
   sim            pure simulation, the paper's augmentation            } the older, cheaper budget:
   composite      half the sweeps composites on real backgrounds       } supervised phase only,
   composite+dr   composites + augment=domain                          } --epochs on --sweeps x --frames
@@ -46,8 +47,12 @@ RECIPES = {
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": ["experiment=quickstart", *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
+    # + a quarter of each epoch mined real needle-free frames (main() adds the data.mix), with Dice pooled
+    # over the batch: per-image Dice made an empty mask the cheapest answer (seed 0 at 9d1c39e: validation
+    # IoU 0.000 from epoch 3 on, the loss flat at 0.588, the share of frames with a needle)
     "quickstart+real+neg": ["experiment=quickstart", *REALISTIC,  # the same simulated folder as quickstart+real
-                            "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
+                            "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}",
+                            "loss.terms.dice.reduction=batch"],
     "sim": ["data.simulate.composite_fraction=0.0", "augment=paper"],
     "composite": ["data.simulate.composite_fraction=0.5", "augment=paper"],
     "composite+dr": ["data.simulate.composite_fraction=0.5", "augment=domain"],
