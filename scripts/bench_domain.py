@@ -196,6 +196,8 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
     ap.add_argument("--real", type=Path, default=REAL, help="folder with the shared real recording's two copies")
     ap.add_argument("--render", action="store_true", help="only rewrite the md from the json")
+    ap.add_argument("--merge", action="store_true",
+                    help="keep the other recipes' rows of the existing domain.json (each row names its commit and CPU)")
     args = ap.parse_args()
     unknown = [r for r in args.recipes if r not in RECIPES]
     if unknown:
@@ -218,6 +220,11 @@ def main() -> None:
     results: dict = {"recipes": {}, "train_sources": train_sources, "held_out_source": args.hold_out,
                      "seeds": args.seeds, "epochs": args.epochs, "commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(),
                      "test_sets": {k: str(v) for k, v in sets.items()}}
+    if args.merge and (args.out / "domain.json").is_file():
+        old = json.loads((args.out / "domain.json").read_text())
+        for recipe, rows in old["recipes"].items():
+            if recipe not in args.recipes:
+                results["recipes"][recipe] = [{"commit": old["commit"], "hardware": old["hardware"], **r} for r in rows]
     for recipe in args.recipes:
         per_seed = []
         for seed in args.seeds:
@@ -242,7 +249,8 @@ def main() -> None:
             ckpt = run_dir / "checkpoints" / "best.ckpt"
             scores = {name: score(ckpt, root, run_dir / f"eval_{name}") for name, root in sets.items()}
             scores["d_real_needle_bn"] = score(ckpt, sets["d_real_needle"], run_dir / "eval_d_real_needle_bn", "bn")
-            row = {"seed": seed, "train_wall_s": wall, "ckpt": str(ckpt), "config_hash": recipe_hash(run_dir)}
+            row = {"seed": seed, "train_wall_s": wall, "ckpt": str(ckpt), "config_hash": recipe_hash(run_dir),
+                   "commit": results["commit"], "hardware": results["hardware"]}
             for name, s in scores.items():
                 row[name] = {m: s[m]["mean"] for m in METRICS}
                 row[name]["false_needle_share"] = s["false_positive_frames"] / max(s["n_frames"], 1)
@@ -270,7 +278,8 @@ def write_markdown(results: dict, out: Path) -> None:
         "# Domain-shift benchmark",
         "",
         f"Produced by `python scripts/bench_domain.py` at commit `{results['commit']}` on "
-        f"{describe_hardware(results['hardware'])}. Seeds {results['seeds']} (model, split and data seed); "
+        f"{describe_hardware(results['hardware'])}; rows kept from an earlier run (`--merge`) name their own commit "
+        f"and CPU in the per-seed table. Seeds {results['seeds']} (model, split and data seed); "
         f"mean +- std over seeds; best checkpoint by validation IoU. `quickstart` is the quickstart experiment as "
         f"it is; the other recipes are the older budget ({results['epochs']} supervised epochs, no adversarial "
         f"phase).",
@@ -303,11 +312,13 @@ def write_markdown(results: dict, out: Path) -> None:
     for recipe, rows in results["recipes"].items():
         hashes = sorted({r.get("config_hash", "?") for r in rows})
         table.append([recipe, ", ".join(f"`{h}`" for h in hashes)] + [cell(rows, k, m) for k, m in cols])
-        per_seed += [[recipe, r["seed"]] + [cell([r], k, m).split(" ")[0] for k, m in cols] for r in rows]
+        per_seed += [[recipe, r["seed"], f"`{r.get('commit', results['commit'])[:7]}`",
+                      r.get("hardware", results["hardware"]).get("processor", "?")]
+                     + [cell([r], k, m).split(" ")[0] for k, m in cols] for r in rows]
     lines += md_table(header, table)
     lines += ["", "Targets (issue #26): (d) IoU >= 0.3 and axis >= 0.8 out of the box; (c)/(e) <= 0.10; "
               "(b) >= 0.6; (a) within 0.05 of the `sim` recipe.", "", "Per seed:", ""]
-    lines += md_table(["recipe", "seed"] + header[2:], per_seed)
+    lines += md_table(["recipe", "seed", "commit", "CPU"] + header[2:], per_seed)
     n_d = {r.get("d_real_needle", {}).get("n_frames") for rows in results["recipes"].values() for r in rows}
     lines += ["", f"(d) frames scored: {', '.join(str(n) for n in sorted(v for v in n_d if v))}. Checkpoints and "
               "each set's `per_image.csv` and overlays under `outputs/bench_domain/<recipe>-seed<k>/`; the numbers "
