@@ -101,8 +101,7 @@ def main() -> None:
             if not (run_dir / "checkpoints" / "last.ckpt").exists():
                 extra = [f"data.unlabelled={targets}"] if with_target else []
                 extra += [f"loss.terms.adversarial.weight={lam}"] if lam is not None else []
-                wall = run([py, "scripts/train.py", "experiment=quickstart",
-                            *recipe_overrides(args.recipe, seed, args.work, train_sources), f"init_ckpt={ckpt}",
+                wall = run([py, "scripts/train.py", *recipe_overrides(args.recipe, seed, args.work, train_sources), f"init_ckpt={ckpt}",
                             "phases.supervised_epochs=0", f"phases.adversarial_epochs={args.epochs}",
                             f"data.epoch_samples={args.epoch_samples}", f"paths.output_dir={run_dir}", *extra],
                            work / f"{run_dir.name}.log")
