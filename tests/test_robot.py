@@ -201,10 +201,14 @@ def test_table2_with_a_trained_network_in_the_loop_matches_its_recorded_count(le
     """The paper's loop with a network segmenting the transverse frames: a 1-cell grid, 2 trials.
 
     The counts were recorded from this tiny model (64 x 64, 9 training frames) and pin the whole
-    path: its transverse crossings are partly missed (short-line recall 0.36), so one trial gets too
-    few points to fit, where ground-truth masks reposition both.
+    path: its transverse crossings are partly missed (short-line recall 0.36), so one trial fails,
+    where ground-truth masks reposition both. Which named failure that borderline trial meets
+    depends on the CPU's kernels, through the tiny model's training: too few points to fit on an
+    Intel Xeon (AVX-512, no VNNI), the needle not visible after the move on an AMD EPYC (AVX-512
+    with VNNI and BF16).
     """
     from advseg.cli.reposition import run_reposition
+    from advseg.robot import FAILURES
 
     run, _ = learned_run
     s = run_reposition(compose_cfg("reposition", [
@@ -212,7 +216,8 @@ def test_table2_with_a_trained_network_in_the_loop_matches_its_recorded_count(le
         "sensitivity.enabled=false", "figures=false", f"paths.output_dir={tmp_path}"]))
     assert list(s["config"]["trial"]["image_size"]) == [64, 64]  # frames rendered at the model's input size
     assert s["n_trials"] == 2 and s["n_detected_by_monitor"] == 2
-    assert s["n_success"] == 1 and s["failures"] == {"too_few_points": 1}
+    assert s["n_success"] == 1 and sum(s["failures"].values()) == 1
+    assert set(s["failures"]) <= {"too_few_points", "not_visible_after"} <= set(FAILURES)
     assert s["short_lines"]["recall"]["mean"] == pytest.approx(0.3645, abs=0.05)
     assert s["ground_truth"]["n_success"] == 2 and s["ground_truth"]["failures"] == {}
     assert "1/2" in (tmp_path / "table2.md").read_text()
