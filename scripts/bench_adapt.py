@@ -30,7 +30,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from bench_domain import METRICS, REAL, RECIPES, _ms, build_test_sets, recipe_hash, recipe_overrides, run, score  # noqa: E402
+from bench_domain import (  # noqa: E402
+    METRICS,
+    RECIPES,
+    _ms,
+    build_test_sets,
+    recipe_hash,
+    recipe_overrides,
+    run,
+    score,
+    shared_args,
+)
 from bench_fewshot import frames_by_time, parts, test_folder  # noqa: E402
 
 VARIANTS = {  # name -> (with target frames, lambda_Adv override or None for the recipe's own)
@@ -63,11 +73,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--epochs", type=int, default=3, help="phase-2 epochs of --epoch-samples frames")
     ap.add_argument("--epoch-samples", type=int, default=256)
-    ap.add_argument("--hold-out", default="usgra_ccby")
-    ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_domain")
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
-    ap.add_argument("--real", type=Path, default=REAL)
-    ap.add_argument("--render", action="store_true", help="only rewrite the md from the json")
+    shared_args(ap)
     args = ap.parse_args()
     if args.render:
         write_markdown(json.loads((args.out / "adapt.json").read_text()), args.out)

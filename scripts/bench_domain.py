@@ -62,6 +62,16 @@ METRICS = ("iou", "tip_error_mm", "recall", "precision", "axis_found")
 REAL = ROOT.parent / "shared" / "real"
 
 
+def shared_args(ap: argparse.ArgumentParser, render: bool = True) -> None:
+    """The options every real-recording benchmark takes: held-out source, work and output folders, the recording."""
+    ap.add_argument("--hold-out", default="usgra_ccby")
+    ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_domain")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
+    ap.add_argument("--real", type=Path, default=REAL, help="folder with the shared real recording's two copies")
+    if render:
+        ap.add_argument("--render", action="store_true", help="only rewrite the md from the json")
+
+
 def _sources_list(sources: list[str]) -> str:
     return "[" + ",".join(sources) + "]"
 
@@ -190,12 +200,8 @@ def main() -> None:
     ap.add_argument("--sweeps", type=int, default=24)
     ap.add_argument("--frames", type=int, default=16)
     ap.add_argument("--size", type=int, default=128)
-    ap.add_argument("--hold-out", default="usgra_ccby")
     ap.add_argument("--recipes", nargs="+", default=list(RECIPES))
-    ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_domain")
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
-    ap.add_argument("--real", type=Path, default=REAL, help="folder with the shared real recording's two copies")
-    ap.add_argument("--render", action="store_true", help="only rewrite the md from the json")
+    shared_args(ap)
     ap.add_argument("--merge", action="store_true",
                     help="keep the other recipes' rows of the existing domain.json (each row names its commit and CPU)")
     args = ap.parse_args()

@@ -32,13 +32,13 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 from bench_domain import (  # noqa: E402
     METRICS,
-    REAL,
     _ms,
     _sources_list,
     build_test_sets,
     recipe_hash,
     run,
     score,
+    shared_args,
 )
 
 # BCE beside Dice, at the quickstart's own phase-1 rate: on the faint real needle the checkpoint's
@@ -131,11 +131,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--epochs", type=int, default=6, help="fine-tuning epochs of --epoch-samples frames")
     ap.add_argument("--share", type=float, default=0.5, help="share of each epoch drawn from the k frames")
-    ap.add_argument("--hold-out", default="usgra_ccby")
-    ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_domain")
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
-    ap.add_argument("--real", type=Path, default=REAL)
-    ap.add_argument("--render", action="store_true", help="only rewrite the md from the json")
+    shared_args(ap)
     args = ap.parse_args()
     if args.render:
         write_markdown(json.loads((args.out / "fewshot.json").read_text()), args.out)

@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from bench_domain import REAL, build_test_sets  # noqa: E402
+from bench_domain import build_test_sets, shared_args  # noqa: E402
 from bench_fewshot import frames_by_time  # noqa: E402
 
 PATCH, SIZE = 24, 128
@@ -122,10 +122,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--frames", type=int, default=300, help="composite frames per recipe and split")
     ap.add_argument("--per-frame", type=int, default=4)
-    ap.add_argument("--hold-out", default="usgra_ccby")
-    ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_domain")
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
-    ap.add_argument("--real", type=Path, default=REAL)
+    shared_args(ap, render=False)
     args = ap.parse_args()
     from advseg.sim.backgrounds import library_sources
     from advseg.provenance import git_commit, hardware
