@@ -20,8 +20,15 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from .config import ConfigError, to_dict
-from .data.datamodule import refuse_evaluation_only
-from .data.format import INFO_FILE, ImportedFrame, frame_folder, parse_info, read_png, write_dataset
+from .data.format import (
+    INFO_FILE,
+    ImportedFrame,
+    frame_folder,
+    parse_info,
+    read_png,
+    refuse_evaluation_only,
+    write_dataset,
+)
 from .inference import Segmenter
 from .jsonio import write_json
 from .needle.shape import ShapeLimits, check_needle_shape

@@ -20,6 +20,7 @@ Scored on the last third of the recording's outlined frames (the test part of
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from pathlib import Path
@@ -48,7 +49,6 @@ VARIANTS = {  # name -> (with target frames, lambda_Adv override or None for the
     "+ target frames (data.unlabelled)": (True, None),
     "+ target frames, lambda_Adv = 0 (control)": (True, 0.0),
 }
-SETS = {"d_last": "(d) last third", "c_real_needle_free": "(c)/(e)", "b_heldout_source": "(b)"}
 
 
 def unlabelled_folder(work: Path, raw_video: Path, before: int) -> Path:
@@ -56,14 +56,15 @@ def unlabelled_folder(work: Path, raw_video: Path, before: int) -> Path:
     out = work / f"unlabelled_f0-{before - 1}"
     if out.is_dir() and len(list(out.glob("*.png"))) == before:
         return out
+    from advseg.data.importers.sources import open_recording
+
     out.mkdir(parents=True, exist_ok=True)
-    cap = cv2.VideoCapture(str(raw_video))
-    for i in range(before):
-        ok, frame = cap.read()
-        if not ok:
-            raise RuntimeError(f"{raw_video}: ends at frame {i}, before frame {before}")
-        cv2.imwrite(str(out / f"{raw_video.stem}_f{i:05d}.png"), cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY))
-    cap.release()
+    frames = itertools.islice(open_recording(raw_video, "video").frames(), before)  # grey, one decoded at a time
+    n = 0
+    for n, fr in enumerate(frames, 1):
+        cv2.imwrite(str(out / f"{raw_video.stem}_f{fr.index:05d}.png"), fr.image)
+    if n < before:
+        raise RuntimeError(f"{raw_video}: ends at frame {n}, before frame {before}")
     return out
 
 

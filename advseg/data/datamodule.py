@@ -22,6 +22,7 @@ from .format import (
     list_stems,
     read_manifest,
     read_png,
+    refuse_evaluation_only,
 )
 from .letterbox import Letterbox
 from .normalise import normalise
@@ -186,13 +187,6 @@ def refuse_needles(root: Path, key: str) -> None:
         if (read_png(path) > 0).any():
             raise ValueError(f"{key}.mine=true: {path} has a needle; mining oversamples needle-free frames "
                              "(hard negatives) only")
-
-
-def refuse_evaluation_only(root: Path, key: str, info: DatasetInfo | None) -> None:
-    """A folder marked ``evaluation_only`` (e.g. an outlined reference) is never trained on."""
-    if info is not None and info.extra.get("evaluation_only"):
-        raise ValueError(f"{key}={root}: {root / 'dataset.json'} marks it evaluation_only; it may be a test_root, "
-                         "never training data")
 
 
 class NeedleDataModule(pl.LightningDataModule):

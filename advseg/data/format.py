@@ -49,6 +49,13 @@ class DatasetInfo:
     extra: dict = field(default_factory=dict)
 
 
+def refuse_evaluation_only(root: Path, key: str, info: DatasetInfo | None) -> None:
+    """A folder marked ``evaluation_only`` (e.g. an outlined reference) is never trained on."""
+    if info is not None and info.extra.get("evaluation_only"):
+        raise ValueError(f"{key}={root}: {root / 'dataset.json'} marks it evaluation_only; it may be a test_root, "
+                         "never training data")
+
+
 def parse_info(path: Path) -> DatasetInfo:
     """Read and validate ``dataset.json``; errors name the file and the field."""
     try:

@@ -16,7 +16,15 @@ import torch
 from torch.utils.data import Dataset
 
 from .crop import find_imaging_region
-from .format import INFO_FILE, DatasetError, frame_folder, is_colour, parse_info, read_png
+from .format import (
+    INFO_FILE,
+    DatasetError,
+    frame_folder,
+    is_colour,
+    parse_info,
+    read_png,
+    refuse_evaluation_only,
+)
 from .letterbox import Letterbox, LetterboxParams
 from .normalise import normalise
 from .sampling import item_seed
@@ -31,9 +39,8 @@ def prepare_unlabelled(root: Path, letterbox: Letterbox, crop: str, normalisatio
     root = Path(root)
     if not root.is_dir():
         raise FileNotFoundError(f"{key}={root}: no such folder")
-    if (root / INFO_FILE).is_file() and parse_info(root / INFO_FILE).extra.get("evaluation_only"):
-        raise ValueError(f"{key}={root}: {root / INFO_FILE} marks it evaluation_only; it is never trained on, "
-                         "not even without its masks")
+    if (root / INFO_FILE).is_file():  # not even without its masks
+        refuse_evaluation_only(root, key, parse_info(root / INFO_FILE))
     folder, files = frame_folder(root)
     if not files:
         raise DatasetError(folder, [f"{folder}: no PNG frames"], what=f"{key} folder")
