@@ -53,6 +53,12 @@ RECIPES = {
     "quickstart+real+neg": ["experiment=quickstart", *REALISTIC,  # the same simulated folder as quickstart+real
                             "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}",
                             "loss.terms.dice.reduction=batch"],
+    # the same at 192 px (a 1.3 mm needle is about 1 px at 128 px on the recording); the contextual loss pools
+    # by 3 so VGG sees the same 64 x 64 grid (its cost grows with the square of the positions)
+    "quickstart+real+neg@192": ["experiment=quickstart", *REALISTIC,
+                                "data.root=${paths.data_dir}/quickstart-real-192px-seed${data.simulate.seed}",
+                                "loss.terms.dice.reduction=batch", "data.image_size=[192,192]",
+                                "data.simulate.image_size=[192,192]", "loss.terms.contextual.downsample=3"],
     "sim": ["data.simulate.composite_fraction=0.0", "augment=paper"],
     "composite": ["data.simulate.composite_fraction=0.5", "augment=paper"],
     "composite+dr": ["data.simulate.composite_fraction=0.5", "augment=domain"],
@@ -76,15 +82,24 @@ def _sources_list(sources: list[str]) -> str:
     return "[" + ",".join(sources) + "]"
 
 
+def recipe_size(recipe: str, budget_size: int) -> int:
+    """The frame size a recipe trains at: ``@<px>`` in its name, else 128 for the quickstart recipes."""
+    if "@" in recipe:
+        return int(recipe.rsplit("@", 1)[1])
+    return 128 if recipe.startswith("quickstart") else budget_size
+
+
 def build_test_sets(work: Path, train_sources: list[str], held: str, size: int, real: Path) -> dict[str, Path]:
     """(a) simulation, (b) composites on the held-out source, (c) real needle-free frames (empty masks),
-    (d) the real recording with its reference outlines."""
+    (d) the real recording with its reference outlines. (a) and (b) are rendered at ``size`` (their folders
+    name it when it is not 128); (c) and (d) are real frames at their own size."""
     from advseg.data.importers.outlined import import_outlined
     from advseg.sim import SimConfig, simulate_spec
     from advseg.sim.backgrounds import library_sources
 
     spec = {"n_sweeps": 6, "frames_per_sweep": 10, "image_size": [size, size], "seed": 5000, "mode": "insertion"}
-    sets = {"a_sim": work / "test_a_sim", "b_heldout_source": work / f"test_b_{held}",
+    px = "" if size == 128 else f"-{size}px"
+    sets = {"a_sim": work / f"test_a_sim{px}", "b_heldout_source": work / f"test_b_{held}{px}",
             "c_real_needle_free": work / "test_c_real", "d_real_needle": work / "test_d_real_needle"}
     if not (sets["d_real_needle"] / "dataset.json").exists():
         import_outlined(real / "clarius_needle_outlined.mp4", real / "clarius_needle_raw.mp4", sets["d_real_needle"])
@@ -146,7 +161,7 @@ def pretrain_folder(work: Path, train_sources: list[str]) -> Path:
 def recipe_overrides(recipe: str, seed: int, work: Path, train_sources: list[str]) -> list[str]:
     """``train.py`` overrides of a quickstart-budget recipe for one seed (training sources only, no logger)."""
     extra = []
-    if recipe.endswith("+neg"):
+    if recipe.split("@")[0].endswith("+neg"):
         extra = [f"data.mix=[{{root:{negatives_folder(work, train_sources)},share:0.25,mine:true}}]"]
     return [*RECIPES[recipe], f"seed={seed}", f"data.simulate.seed={seed}",
             f"sim.background.sources={_sources_list(train_sources)}", "sim.background.split=train",
@@ -221,17 +236,18 @@ def main() -> None:
     train_sources = [s for s in library_sources() if s != args.hold_out]
     work = args.work
     work.mkdir(parents=True, exist_ok=True)
-    sets = build_test_sets(work, train_sources, args.hold_out, args.size, args.real)
     py = sys.executable
     results: dict = {"recipes": {}, "train_sources": train_sources, "held_out_source": args.hold_out,
                      "seeds": args.seeds, "epochs": args.epochs, "commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(),
-                     "test_sets": {k: str(v) for k, v in sets.items()}}
+                     "test_sets": {}}
     if args.merge and (args.out / "domain.json").is_file():
         old = json.loads((args.out / "domain.json").read_text())
         for recipe, rows in old["recipes"].items():
             if recipe not in args.recipes:
                 results["recipes"][recipe] = [{"commit": old["commit"], "hardware": old["hardware"], **r} for r in rows]
     for recipe in args.recipes:
+        sets = build_test_sets(work, train_sources, args.hold_out, recipe_size(recipe, args.size), args.real)
+        results["test_sets"][recipe] = {k: str(v) for k, v in sets.items()}
         per_seed = []
         for seed in args.seeds:
             run_dir = work / f"{recipe}-seed{seed}"
@@ -294,7 +310,8 @@ def write_markdown(results: dict, out: Path) -> None:
         f"**{held}**.",
         "",
         "- (a) pure simulation, scenes of another seed;",
-        f"- (b) composites on **{held}** backgrounds only (a scanner no model saw);",
+        f"- (b) composites on **{held}** backgrounds only (a scanner no model saw); (a) and (b) are rendered at "
+        "the recipe's frame size (`@192`: the same scenes at 192 x 192 px);",
         "- (c) = the issue's (e): real needle-free frames never used in training; the share of frames where a "
         "needle is found (false needles);",
         "- (d) the shared real recording (`../shared/real`, Clarius, in-plane insertion): its raw frames against "
