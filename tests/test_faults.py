@@ -326,9 +326,30 @@ def test_ctrl_c_exits_130_and_says_where_the_checkpoint_is(sim_dataset, tmp_path
     out = tmp_path / "int"
     cfg = compose_cfg("train", tiny_train_overrides(out, sim_dataset) + ["debug=fast"])
     with pytest.raises(SystemExit) as e:
-        run_verb("advseg.training.run:train", cfg)
-    assert e.value.code == 130
+        run_verb("advseg.training.run:train", cfg, [out])  # as if Hydra had made it: its checkpoint keeps it
+    assert e.value.code == 130 and (out / "checkpoints" / "last.ckpt").is_file()
     assert f"{out / 'checkpoints' / 'last.ckpt'}" in capsys.readouterr().err
+
+
+def test_ctrl_c_before_anything_is_written_leaves_no_folder(tmp_path, monkeypatch, capsys):
+    """The folders Hydra made for an interrupted verb that wrote nothing are removed, as after bad input."""
+    from omegaconf import OmegaConf
+
+    import advseg.cli.predict as verb
+    from advseg.cli.entry import run_verb
+
+    out = tmp_path / "made" / "pred"
+    out.mkdir(parents=True)
+
+    def stopped(cfg):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(verb, "predict", stopped)
+    cfg = OmegaConf.create({"task_name": "predict", "paths": {"output_dir": str(out)}})
+    with pytest.raises(SystemExit) as e:
+        run_verb("advseg.cli.predict:predict", cfg, [out, out.parent])
+    assert e.value.code == 130 and list(tmp_path.iterdir()) == []
+    assert "predict wrote nothing" in capsys.readouterr().err
 
 
 # -- checker and loader agree ---------------------------------------------------------------------
@@ -428,6 +449,9 @@ def test_interrupted_verbs_say_what_they_left():
     assert "wrote nothing" in msg["predict"] and "wrote nothing" in msg["import_data"]
     assert "may be incomplete" in msg["eval"] and "checkpoint" not in msg["predict"] + msg["eval"]
     assert "no checkpoint was written yet in /o" in msg["train"]
+    imported = interrupted_message(OmegaConf.create({"task_name": "import_data", "out": "/data/x",
+                                                     "paths": {"output_dir": "/o"}}))
+    assert "what /data/x held before" in imported, imported
 
 
 def test_a_threshold_that_is_not_a_probability_is_one_line(tiny_run, sim_dataset, tmp_path):
@@ -644,3 +668,21 @@ def test_tune_refuses_a_bad_training_override_before_the_study_exists(tmp_path):
     proc = run("tune", "hparams_search=paper", "phases.supervised_epochs=-2", f"paths.output_dir={out}")
     assert_one_line(proc, "phases.supervised_epochs=-2")
     assert not (out / "study.journal").exists() and not (out / "trials").exists()
+
+
+@pytest.mark.parametrize("output_dir", [None, "${paths.root_dir}/runs/${task_name}/${now:%H-%M-%S-%f}"])
+def test_bad_input_leaves_no_output_folder_even_when_its_name_is_a_time(tmp_path, output_dir):
+    """Hydra names the default output folder after the second it starts in, resolved again after the precheck:
+    the folder it made (and the parents it made for it) must still be removed, here with microseconds so
+    the two names always differ."""
+    img = tmp_path / "src"
+    img.mkdir()
+    (img / "f0.png").write_bytes(b"not a png")
+    env = {**ENV, "ADVSEG_ROOT": str(tmp_path / "root")}
+    (tmp_path / "root").mkdir()
+    extra = [f"paths.output_dir={output_dir}"] if output_dir else []
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "import_data.py"), f"src={img}", "format=folder",
+                           "pixel_spacing_mm=[0.1,0.1]", f"out={tmp_path / 'out'}", *extra], capture_output=True,
+                          text=True, env=env, cwd=tmp_path, timeout=300)
+    assert_one_line(proc, "f0.png")
+    assert list((tmp_path / "root").iterdir()) == [] and not (tmp_path / "out").exists()

@@ -385,15 +385,26 @@ def test_single_frame_rgb_dicom_with_pixel_spacing(tmp_path, recording):
     assert PATIENT[0] not in (out / "manifest.csv").read_text() + (out / "dataset.json").read_text()
 
 
-@pytest.mark.parametrize("spacing", [(float("nan"), 0.1), (0.0, 0.1)])
-def test_a_dicom_spacing_that_is_not_finite_and_positive_is_named_and_nothing_is_written(tmp_path, recording, spacing):
+@pytest.mark.parametrize("spacing, culprit", [((float("nan"), 0.1), "not finite and > 0"),
+                                              ((0.0, 0.1), "not finite and > 0"),
+                                              (None, "bad.dcm carries no pixel spacing")])
+def test_a_dicom_spacing_that_is_not_finite_and_positive_is_named_and_nothing_is_written(tmp_path, recording, spacing,
+                                                                                        culprit):
+    """NaN, zero or no PhysicalDeltaX: one line naming the file and pixel_spacing_mm; not even ``out`` is made."""
     frames, _, _, _ = recording
-    src = _write_dicom(tmp_path / "bad.dcm", frames[:2], spacing)
+    src = _write_dicom(tmp_path / "bad.dcm", frames[:2], spacing or (0.1, 0.1))
+    if spacing is None:
+        import pydicom
+
+        ds = pydicom.dcmread(str(src))
+        del ds.SequenceOfUltrasoundRegions[0].PhysicalDeltaX
+        ds.save_as(str(src))
     out = tmp_path / "out"
     proc = _import(f"src={src}", "format=dicom", f"out={out}")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr[-1500:]
-    assert "bad.dcm" in proc.stderr and "not finite and > 0" in proc.stderr
-    assert not (out / "dataset.json").exists()
+    line = proc.stderr.strip()
+    assert "\n" not in line and "bad.dcm" in line and "pixel_spacing_mm" in line and culprit in line, line
+    assert not out.exists()
 
 
 def test_two_recordings_with_one_stem_are_refused_naming_both(tmp_path, recording):

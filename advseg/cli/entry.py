@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import CONFIG_DIR
+from ..folders import missing_folders, remove_empty
 from ..jobs.schemas import register_schemas
 
 EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_JOBS_FAILED = 2, 130, 1
@@ -41,10 +42,11 @@ def one_line(e: BaseException) -> str:
     return " ".join(text.split())
 
 
-def precheck(config_name: str, overrides: list[str]) -> Path | None:
+def precheck(config_name: str, overrides: list[str]) -> list[Path]:
     """Compose once with the compose API so that a bad override is one line and exit 2, not Hydra's page.
 
-    Returns the output folder when it does not exist yet (Hydra creates it before the verb runs).
+    Returns the output folder and those of its parents that do not exist yet (Hydra creates them before
+    the verb runs), absolute, the folder first; empty when it exists.
     """
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
@@ -69,14 +71,14 @@ def precheck(config_name: str, overrides: list[str]) -> Path | None:
     try:
         out = Path(str(cfg.paths.output_dir))
     except Exception:  # no paths node, or an unresolvable one: nothing to tidy
-        return None
+        return []
     if out.exists():
-        return None
+        return []
     problem = _cannot_create(out)
     if problem:
         print(f"error: paths.output_dir={out}: cannot be created ({problem})", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
-    return out
+    return missing_folders(out)
 
 
 def _cannot_create(folder: Path) -> str | None:
@@ -98,13 +100,24 @@ def _cannot_create(folder: Path) -> str | None:
     return None
 
 
-def _remove_if_empty(folder: Path | None) -> None:
-    """Bad input writes nothing: drop the (empty) output folder Hydra made for this command."""
-    if folder is not None and folder.is_dir() and not any(folder.iterdir()):
-        folder.rmdir()
+def made_by_hydra(missing: list[Path]) -> list[Path]:
+    """The folders Hydra made for this run: its output folder and the parents :func:`precheck` found missing.
+
+    Hydra resolves ``${now:...}`` again, so its folder may name a later second than the precheck's.
+    """
+    if not missing:
+        return []
+    from hydra.core.hydra_config import HydraConfig
+
+    try:
+        actual = Path(HydraConfig.get().runtime.output_dir).absolute()
+    except ValueError:  # no Hydra run (a verb called from Python): the precheck's folder is the one
+        actual = missing[0]
+    gone = set(missing)
+    return [actual, *(p for p in actual.parents if p in gone)]
 
 
-def run_verb(target: str, cfg: Any, created: Path | None = None) -> Any:
+def run_verb(target: str, cfg: Any, created: list[Path] | None = None) -> Any:
     """Run ``module:function`` on the config; bad input exits 2 with one line; Ctrl-C exits 130."""
     logging.getLogger("lightning.pytorch").propagate = False  # Lightning prints its own lines
     from ..jobs.launcher import JobsFailed
@@ -116,13 +129,14 @@ def run_verb(target: str, cfg: Any, created: Path | None = None) -> Any:
     except KeyboardInterrupt:
         from ..training.interrupt import interrupted_message
 
+        remove_empty(created or [])  # a run's checkpoints keep its folder
         print(interrupted_message(cfg), file=sys.stderr)
         sys.exit(EXIT_INTERRUPTED)
     except JobsFailed as e:  # not bad input: the jobs ran and some failed; each is listed with its log
         print(f"error: {e}", file=sys.stderr)
         sys.exit(EXIT_JOBS_FAILED)
     except bad_input_types() as e:
-        _remove_if_empty(created)
+        remove_empty(created or [])
         print(f"error: {one_line(e)}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
 
@@ -133,12 +147,12 @@ def main(config_name: str, target: str) -> None:
 
     register_schemas()
     args = sys.argv[1:]
-    created = None
+    missing: list[Path] = []
     if not any(a.startswith("-") for a in args):  # --cfg, --multirun, ...: Hydra's own handling
-        created = precheck(config_name, args)
+        missing = precheck(config_name, args)
 
     @hydra.main(config_path=str(CONFIG_DIR), config_name=config_name, version_base="1.3")
     def _main(cfg):
-        return run_verb(target, cfg, created)
+        return run_verb(target, cfg, made_by_hydra(missing))
 
     _main()

@@ -25,6 +25,8 @@ from typing import Iterable
 import cv2
 import numpy as np
 
+from ..folders import missing_folders, remove_empty
+
 IMAGE_DIR, MASK_DIR, INFO_FILE, MANIFEST_FILE = "images", "masks", "dataset.json", "manifest.csv"
 EXTENSIONS = (".png",)
 DATASET_ITEMS = (IMAGE_DIR, MASK_DIR, INFO_FILE, MANIFEST_FILE)
@@ -218,11 +220,13 @@ def write_dataset(out: Path, frames: Iterable[tuple[str, object]], info: dict, o
     existing = [n for n in DATASET_ITEMS if (out / n).exists()]
     if existing and not overwrite:
         raise FileExistsError(f"{out} already holds a dataset ({', '.join(existing)}); pass overwrite=true to replace it")
+    made = missing_folders(out)
     out.mkdir(parents=True, exist_ok=True)
     clean_staging(out)
     stage = out / staging_name()
     (stage / IMAGE_DIR).mkdir(parents=True)
     (stage / MASK_DIR).mkdir()
+    done = False
     try:
         rows: list[dict] = []
         for fid, fr in frames:
@@ -243,6 +247,9 @@ def write_dataset(out: Path, frames: Iterable[tuple[str, object]], info: dict, o
         for name in DATASET_ITEMS:
             os.replace(stage / name, out / name)
         shutil.rmtree(trash, ignore_errors=True)
+        done = True
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+        if not done:  # a refused import leaves no empty folder behind
+            remove_empty(made)
     return out

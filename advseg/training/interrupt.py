@@ -23,8 +23,8 @@ def interrupted_message(cfg: Any) -> str:
     if not out:
         return "interrupted"
     task = select(cfg, "task_name")
-    if task in STAGED_TASKS:
-        return f"interrupted; {task} wrote nothing: what {out} held before is as it was"
+    if task in STAGED_TASKS:  # import_data and simulate write to out=, the others to paths.output_dir
+        return f"interrupted; {task} wrote nothing: what {select(cfg, 'out') or out} held before is as it was"
     if task is not None and task not in TRAINING_TASKS:
         return f"interrupted; what {task} wrote to {out} so far may be incomplete"
     last = last_checkpoint(out)

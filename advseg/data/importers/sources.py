@@ -228,11 +228,11 @@ def recording_spacing(given: object, recs: list[Recording]) -> tuple[float, floa
     bad = [f"{r.path.name} ({list(r.spacing_mm)} mm)" for r in recs if r.spacing_mm is not None
            and not all(math.isfinite(v) and v > 0 for v in r.spacing_mm)]
     if bad:
-        raise ConfigError(f"pixel_spacing_mm: {', '.join(bad[:5])} carry a pixel spacing that is not finite and > 0; "
+        raise ConfigError(f"pixel_spacing_mm: {', '.join(bad[:5])} {'carries' if len(bad) == 1 else 'carry'} a pixel spacing that is not finite and > 0; "
                           f"give pixel_spacing_mm=[row_mm,col_mm]")
     known = [r.spacing_mm for r in recs if r.spacing_mm is not None]
     missing = [r.path.name for r in recs if r.spacing_mm is None]
     if missing:
-        raise ConfigError(f"pixel_spacing_mm: {', '.join(missing[:5])} carry no pixel spacing; give "
+        raise ConfigError(f"pixel_spacing_mm: {', '.join(missing[:5])} {'carries' if len(missing) == 1 else 'carry'} no pixel spacing; give "
                           f"pixel_spacing_mm=[row_mm,col_mm]")
     return known[0]
