@@ -158,11 +158,14 @@ def pretrain_folder(work: Path, train_sources: list[str]) -> Path:
     return out
 
 
-def recipe_overrides(recipe: str, seed: int, work: Path, train_sources: list[str]) -> list[str]:
-    """``train.py`` overrides of a quickstart-budget recipe for one seed (training sources only, no logger)."""
-    extra = []
+def recipe_overrides(recipe: str, seed: int, work: Path, train_sources: list[str],
+                     mix: tuple[str, ...] = ()) -> list[str]:
+    """``train.py`` overrides of a quickstart-budget recipe for one seed (training sources only, no logger);
+    ``mix``: more ``data.mix`` entries (``{root:DIR,share:S}``) beside the recipe's own."""
+    entries = list(mix)
     if recipe.split("@")[0].endswith("+neg"):
-        extra = [f"data.mix=[{{root:{negatives_folder(work, train_sources)},share:0.25,mine:true}}]"]
+        entries.insert(0, f"{{root:{negatives_folder(work, train_sources)},share:0.25,mine:true}}")
+    extra = [f"data.mix=[{','.join(entries)}]"] if entries else []
     return [*RECIPES[recipe], f"seed={seed}", f"data.simulate.seed={seed}",
             f"sim.background.sources={_sources_list(train_sources)}", "sim.background.split=train",
             f"paths.data_dir={work / 'data'}", "logger=none", "trainer.enable_progress_bar=false", *extra]

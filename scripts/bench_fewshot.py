@@ -32,10 +32,11 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 from bench_domain import (  # noqa: E402
     METRICS,
+    RECIPES,
     _ms,
-    _sources_list,
     build_test_sets,
     recipe_hash,
+    recipe_overrides,
     run,
     score,
     shared_args,
@@ -131,6 +132,10 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--epochs", type=int, default=6, help="fine-tuning epochs of --epoch-samples frames")
     ap.add_argument("--share", type=float, default=0.5, help="share of each epoch drawn from the k frames")
+    ap.add_argument("--recipe", default="quickstart", choices=[r for r in RECIPES if r.startswith("quickstart")],
+                    help="the bench_domain recipe whose checkpoints are fine-tuned (its own data and losses)")
+    ap.add_argument("--merge", action="store_true",
+                    help="keep the existing fewshot.json rows of other recipes, k values and seeds")
     shared_args(ap)
     args = ap.parse_args()
     if args.render:
@@ -145,36 +150,43 @@ def main() -> None:
     first, gap, last = parts(frames_by_time(ref))
     work = args.work / "fewshot"
     test = test_folder(work, ref, last)
+    runs = work if args.recipe == "quickstart" else work / args.recipe
     py = sys.executable
     fnum = lambda fid: int(fid.rsplit("_f", 1)[1])  # noqa: E731
     results: dict = {"commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(), "seeds": args.seeds, "epochs": args.epochs,
                      "share": args.share, "finetune": FINETUNE, "frames": {
                          "first": [fnum(first[0]), fnum(first[-1])], "gap": [fnum(gap[0]), fnum(gap[-1])],
                          "last": [fnum(last[0]), fnum(last[-1])]}, "rows": []}
+    if args.merge and (args.out / "fewshot.json").is_file():
+        old = json.loads((args.out / "fewshot.json").read_text())
+        redo = {(args.recipe, k, seed) for k in args.k for seed in args.seeds}
+        results["rows"] = [{"recipe": "quickstart", "commit": old["commit"], "hardware": old["hardware"], **r}
+                           for r in old["rows"]]
+        results["rows"] = [r for r in results["rows"] if (r["recipe"], r["k"], r["seed"]) not in redo]
     for k in args.k:
         labelled = spread(first, k)
         data = labelled_folder(work, ref, labelled, spacing, py) if k else None
         for seed in args.seeds:
-            base = args.work / f"quickstart-seed{seed}"
+            base = args.work / f"{args.recipe}-seed{seed}"
             ckpt = base / "checkpoints" / "best.ckpt"
             if not ckpt.exists():
-                ap.error(f"{ckpt}: missing; run `python scripts/bench_domain.py --recipes quickstart` first")
+                ap.error(f"{ckpt}: missing; run `python scripts/bench_domain.py --recipes {args.recipe}` first")
             run_dir, wall = base, None
             if k:
-                run_dir = work / f"k{k}-seed{seed}"
+                run_dir = runs / f"k{k}-seed{seed}"
                 if not (run_dir / "checkpoints" / "last.ckpt").exists():
-                    wall = run([py, "scripts/train.py", "experiment=quickstart", f"init_ckpt={ckpt}", f"seed={seed}",
-                                f"data.simulate.seed={seed}", f"sim.background.sources={_sources_list(train_sources)}",
-                                "sim.background.split=train", f"paths.data_dir={args.work / 'data'}",
-                                f"paths.output_dir={run_dir}", "logger=none", "trainer.enable_progress_bar=false",
-                                f"phases.supervised_epochs={args.epochs}", f"data.mix=[{{root:{data},share:{args.share}}}]",
-                                *FINETUNE], work / f"k{k}-seed{seed}.log")
+                    mix = (f"{{root:{data},share:{args.share}}}",)
+                    wall = run([py, "scripts/train.py",
+                                *recipe_overrides(args.recipe, seed, args.work, train_sources, mix),
+                                f"init_ckpt={ckpt}", f"paths.output_dir={run_dir}",
+                                f"phases.supervised_epochs={args.epochs}", *FINETUNE], runs / f"k{k}-seed{seed}.log")
                 ckpt = run_dir / "checkpoints" / "last.ckpt"
-            scored = (work / f"k{k}-seed{seed}") / "eval_last"
+            scored = (runs / f"k{k}-seed{seed}") / "eval_last"
             s = score(ckpt, test, scored, shape_gate=True)
             fit = score(ckpt, data, run_dir / "eval_labelled", allow_train_frames=True)["iou"]["mean"] \
                 if k else None
-            row = {"k": k, "seed": seed, "labelled": [fnum(f) for f in labelled], "ckpt": str(ckpt),
+            row = {"recipe": args.recipe, "commit": results["commit"], "hardware": results["hardware"],
+                   "k": k, "seed": seed, "labelled": [fnum(f) for f in labelled], "ckpt": str(ckpt),
                    "train_wall_s": wall, "config_hash": recipe_hash(run_dir) if k else None,
                    **{m: s[m]["mean"] for m in METRICS}, "n_frames": s["n_frames"], "labelled_iou": fit,
                    "false_needle_share": s["false_positive_frames"] / max(s["n_frames"], 1), **gate(scored)}
@@ -193,9 +205,10 @@ def write_markdown(results: dict, out: Path) -> None:
         "# Few-shot fine-tuning on the shared real recording",
         "",
         f"Produced by `python scripts/bench_fewshot.py` at commit `{results['commit']}` on "
-        f"{describe_hardware(results['hardware'])}. Seeds {results['seeds']}: each seed's quickstart checkpoint of "
-        "`benchmarks/domain.md`, fine-tuned with k labelled frames of the recording as "
-        f"{results['share']:.0%} of every epoch (`data.mix`) beside its own composites, {results['epochs']} epochs "
+        f"{describe_hardware(results['hardware'])}; rows kept from an earlier run (`--merge`) name their own "
+        f"commit and CPU in the per-seed table. Each seed's checkpoint of its recipe in `benchmarks/domain.md`, fine-tuned with k labelled frames of the recording as "
+        f"{results['share']:.0%} of every epoch (`data.mix`) beside its own composites (and, for `+neg`, its "
+        f"mined real negatives), {results['epochs']} epochs "
         f"({' '.join(results['finetune'])}), last checkpoint scored. k = 0 is the checkpoint as it is.",
         "",
         f"Labels from frames {fr['first'][0]}-{fr['first'][1]} of the raw recording (k frames spread evenly; each "
@@ -212,18 +225,23 @@ def write_markdown(results: dict, out: Path) -> None:
         "surrounding layers); `on axis`: the share of those within 3 degrees and 2 mm of the reference's axis.",
         "",
     ]
-    header = ["k", "IoU", "recall", "precision", "axis", "tip error (mm)", "gate passed", "gate passed on axis",
-              "IoU on the k labelled frames"]
+    header = ["recipe", "k", "IoU", "recall", "precision", "axis", "tip error (mm)", "gate passed",
+              "gate passed on axis", "IoU on the k labelled frames"]
     keys = ["iou", "recall", "precision", "axis_found", "tip_error_mm", "gate_passed", "gate_on_axis", "labelled_iou"]
-    ks = sorted({r["k"] for r in results["rows"]})
-    table = [[k] + [_ms([r.get(m) for r in results["rows"] if r["k"] == k]) for m in keys] for k in ks]
+    rows = sorted(results["rows"], key=lambda r: (r.get("recipe", "quickstart"), r["k"], r["seed"]))
+    groups = sorted({(r.get("recipe", "quickstart"), r["k"]) for r in rows})
+    table = [[g[0], g[1]] + [_ms([r.get(m) for r in rows if (r.get("recipe", "quickstart"), r["k"]) == g])
+                             for m in keys] for g in groups]
     lines += md_table(header, table)
     lines += ["", "Targets (issue #26): k = 0 IoU >= 0.3 and axis >= 0.8; k = 10 IoU >= 0.5.", "", "Per seed:", ""]
-    lines += md_table(["k", "seed", "config hash", "labelled frames", "train (s)"] + header[1:],
-                      [[r["k"], r["seed"], f"`{r['config_hash']}`" if r["config_hash"] else "-",
+    lines += md_table(["recipe", "k", "seed", "commit", "CPU", "config hash", "labelled frames", "train (s)"]
+                      + header[2:],
+                      [[r.get("recipe", "quickstart"), r["k"], r["seed"], f"`{r.get('commit', results['commit'])[:7]}`",
+                        r.get("hardware", results["hardware"]).get("processor", "?"),
+                        f"`{r['config_hash']}`" if r["config_hash"] else "-",
                         " ".join(map(str, r["labelled"])) or "-",
                         f"{r['train_wall_s']:.0f}" if r["train_wall_s"] else "-"]
-                       + [f"{r[m]:.3f}" if r.get(m) is not None else "-" for m in keys] for r in results["rows"]])
+                       + [f"{r[m]:.3f}" if r.get(m) is not None else "-" for m in keys] for r in rows])
     write_report(out, "fewshot", "\n".join(lines), results)
 
 

@@ -162,7 +162,29 @@ def test_fewshot_benchmark_splits_by_time_and_labels_the_reference_axis(tmp_path
                           "frames": {"first": [16, 154], "gap": [155, 293], "last": [294, 447]}}, tmp_path)
     md = (tmp_path / "fewshot.md").read_text()
     assert "frames 16-154" in md and "frames 294-447" in md and "2.3 s" in md
-    assert "| 10 | 1.025 +- 0.035 |" in md and "| 0 | 0.025 +- 0.035 |" in md
+    assert "| quickstart | 10 | 1.025 +- 0.035 |" in md and "| quickstart | 0 | 0.025 +- 0.035 |" in md
+
+
+def test_recipe_overrides_merge_the_recipes_mix_with_more_entries(tmp_path):
+    """bench_domain's recipes: a +neg recipe keeps its mined negatives beside the few-shot frames, @192 trains at
+    192 px with the contextual loss pooled to the 128 px recipe's grid, and the quickstart has no mix at all."""
+    import importlib.util
+    import sys
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    spec = importlib.util.spec_from_file_location("bench_domain", ROOT / "scripts" / "bench_domain.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    ov = bench.recipe_overrides("quickstart+real+neg@192", 1, tmp_path, ["timtrack_cc0"], ("{root:/k,share:0.5}",))
+    negatives = tmp_path / "train_negatives"
+    assert f"data.mix=[{{root:{negatives},share:0.25,mine:true}},{{root:/k,share:0.5}}]" in ov
+    assert (negatives / "dataset.json").is_file() and len(list((negatives / "images").iterdir())) > 10
+    assert {"data.image_size=[192,192]", "loss.terms.contextual.downsample=3", "seed=1"} <= set(ov)
+    assert bench.recipe_size("quickstart+real+neg@192", 64) == 192 and bench.recipe_size("quickstart", 64) == 128
+    assert bench.recipe_size("sim", 64) == 64
+    assert not any(o.startswith("data.mix") for o in bench.recipe_overrides("quickstart", 0, tmp_path, ["timtrack_cc0"]))
+    assert "data.mix=[{root:/k,share:0.5}]" in bench.recipe_overrides("quickstart", 0, tmp_path, ["timtrack_cc0"],
+                                                                      ("{root:/k,share:0.5}",))
 
 
 def test_a_benchmark_rerun_is_not_dirty_from_the_results_it_rewrote(tmp_path):
