@@ -653,6 +653,8 @@ def test_selftrain_bad_input_is_one_line_and_writes_nothing(tiny_run, sim_datase
     ("scheduler=cosine scheduler.supervised._target_=torch.optim.lr_scheduler.NoSuch", "scheduler.supervised._target_="),
     ("scheduler=cosine +scheduler.supervised.step_sizee=3", "unexpected keyword argument 'step_sizee'"),
     ("optim.discriminator._target_=torch.nn.Linear", "optim.discriminator._target_=torch.nn.Linear"),
+    ("scheduler=cosine scheduler.supervised.eta_min=-1", "scheduler.supervised.eta_min=-1"),
+    ("scheduler=cosine scheduler.supervised.eta_min=nan", "scheduler.supervised.eta_min=nan"),
 ])
 @pytest.mark.slow
 def test_a_bad_optimiser_or_scheduler_is_refused_before_the_run_folder_is_written(sim_dataset, tmp_path, bad, needle):

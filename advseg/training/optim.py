@@ -10,12 +10,13 @@ per batch for one-cycle and cyclic rates, with the monitored metric for plateau,
 
 from __future__ import annotations
 
+import math
 from typing import Any, Iterable
 
 import torch
 from hydra.utils import get_class, instantiate
 
-from ..config import ConfigError
+from ..config import ConfigError, is_number
 
 PHASE_OPTIMIZERS = ("supervised", "generator", "discriminator")
 PER_STEP = (torch.optim.lr_scheduler.OneCycleLR, torch.optim.lr_scheduler.CyclicLR)
@@ -29,6 +30,13 @@ def _target_class(node: dict[str, Any], key: str) -> type:
         return get_class(str(target))
     except Exception:
         raise ConfigError(f"{key}._target_={target}: no such class") from None
+
+
+def _finite_non_negative(v: Any) -> bool:
+    """True for anything but a number (or a list of them) that is negative, NaN or infinite."""
+    if isinstance(v, (list, tuple)):
+        return all(_finite_non_negative(x) for x in v)
+    return not is_number(v) or (math.isfinite(v) and v >= 0)
 
 
 def build_optimizer(node: dict[str, Any], params: Iterable[torch.nn.Parameter], key: str) -> torch.optim.Optimizer:
@@ -49,6 +57,9 @@ def build_scheduler(node: dict[str, Any] | None, opt: torch.optim.Optimizer, epo
         return torch.optim.lr_scheduler.LambdaLR(opt, lambda _: 1.0)
     cls = _target_class(node, key)
     kwargs = {k: v for k, v in node.items() if not k.startswith("_")}
+    bad = [f"{key}.{k}={v!r}" for k, v in kwargs.items() if k != "last_epoch" and not _finite_non_negative(v)]
+    if bad:  # torch takes them and trains at a negative or NaN rate
+        raise ConfigError(f"{', '.join(bad)}: a scheduler's numbers must be finite and >= 0")
     if issubclass(cls, torch.optim.lr_scheduler.CosineAnnealingLR):
         kwargs.setdefault("T_max", max(int(epochs), 1))
     if issubclass(cls, torch.optim.lr_scheduler.OneCycleLR):
