@@ -243,11 +243,14 @@ def main() -> None:
     results: dict = {"recipes": {}, "train_sources": train_sources, "held_out_source": args.hold_out,
                      "seeds": args.seeds, "epochs": args.epochs, "commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(),
                      "test_sets": {}}
-    if args.merge and (args.out / "domain.json").is_file():
-        old = json.loads((args.out / "domain.json").read_text())
+    old = json.loads((args.out / "domain.json").read_text()) if (args.out / "domain.json").is_file() else None
+    # a row whose checkpoint and scores are all reused keeps the commit, CPU and time that produced them
+    previous = {(recipe, r["seed"]): {"commit": old["commit"], "hardware": old["hardware"], **r}
+                for recipe, rows in (old or {}).get("recipes", {}).items() for r in rows}
+    if args.merge and old:
         for recipe, rows in old["recipes"].items():
             if recipe not in args.recipes:
-                results["recipes"][recipe] = [{"commit": old["commit"], "hardware": old["hardware"], **r} for r in rows]
+                results["recipes"][recipe] = [previous[(recipe, r["seed"])] for r in rows]
     for recipe in args.recipes:
         sets = build_test_sets(work, train_sources, args.hold_out, recipe_size(recipe, args.size), args.real)
         results["test_sets"][recipe] = {k: str(v) for k, v in sets.items()}
@@ -272,8 +275,14 @@ def main() -> None:
                 wall = run([py, "scripts/train.py", *budget, *recipe_overrides(recipe, seed, work, train_sources),
                             f"paths.output_dir={run_dir}", *extra], work / f"{recipe}-seed{seed}.log")
             ckpt = run_dir / "checkpoints" / "best.ckpt"
+            reused = wall is None and all((run_dir / f"eval_{n}" / "metrics.json").exists()
+                                          for n in [*sets, "d_real_needle_bn"])
             scores = {name: score(ckpt, root, run_dir / f"eval_{name}") for name, root in sets.items()}
             scores["d_real_needle_bn"] = score(ckpt, sets["d_real_needle"], run_dir / "eval_d_real_needle_bn", "bn")
+            if reused and previous.get((recipe, seed), {}).get("ckpt") == str(ckpt):
+                per_seed.append(previous[(recipe, seed)])
+                print(json.dumps({"recipe": recipe, "seed": seed, "reused": previous[(recipe, seed)]["commit"]}), flush=True)
+                continue
             row = {"seed": seed, "train_wall_s": wall, "ckpt": str(ckpt), "config_hash": recipe_hash(run_dir),
                    "commit": results["commit"], "hardware": results["hardware"]}
             for name, s in scores.items():
