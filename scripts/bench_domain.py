@@ -195,6 +195,15 @@ def _has_column(csv_file: Path, name: str) -> bool:
         return name in f.readline().strip().split(",")
 
 
+def kept_row(row: dict | None, ckpt: Path, trained: bool, eval_dirs: list[Path]) -> dict | None:
+    """The earlier json ``row`` of a (recipe, seed) when nothing of it would be produced anew: the same
+    checkpoint, not trained now, every set's ``metrics.json`` already there. It keeps the commit, CPU and
+    training time that produced it; ``None`` when the row must be made again."""
+    if trained or row is None or row.get("ckpt") != str(ckpt):
+        return None
+    return row if all((d / "metrics.json").exists() for d in eval_dirs) else None
+
+
 def recipe_hash(run_dir: Path) -> str:
     """The run's config hash without its seeds: one value for every seed of a recipe."""
     import yaml
@@ -275,14 +284,14 @@ def main() -> None:
                 wall = run([py, "scripts/train.py", *budget, *recipe_overrides(recipe, seed, work, train_sources),
                             f"paths.output_dir={run_dir}", *extra], work / f"{recipe}-seed{seed}.log")
             ckpt = run_dir / "checkpoints" / "best.ckpt"
-            reused = wall is None and all((run_dir / f"eval_{n}" / "metrics.json").exists()
-                                          for n in [*sets, "d_real_needle_bn"])
+            kept = kept_row(previous.get((recipe, seed)), ckpt, wall is not None,
+                            [run_dir / f"eval_{n}" for n in [*sets, "d_real_needle_bn"]])
+            if kept is not None:
+                per_seed.append(kept)
+                print(json.dumps({"recipe": recipe, "seed": seed, "reused": kept["commit"]}), flush=True)
+                continue
             scores = {name: score(ckpt, root, run_dir / f"eval_{name}") for name, root in sets.items()}
             scores["d_real_needle_bn"] = score(ckpt, sets["d_real_needle"], run_dir / "eval_d_real_needle_bn", "bn")
-            if reused and previous.get((recipe, seed), {}).get("ckpt") == str(ckpt):
-                per_seed.append(previous[(recipe, seed)])
-                print(json.dumps({"recipe": recipe, "seed": seed, "reused": previous[(recipe, seed)]["commit"]}), flush=True)
-                continue
             row = {"seed": seed, "train_wall_s": wall, "ckpt": str(ckpt), "config_hash": recipe_hash(run_dir),
                    "commit": results["commit"], "hardware": results["hardware"]}
             for name, s in scores.items():

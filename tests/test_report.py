@@ -182,6 +182,17 @@ def test_recipe_overrides_merge_the_recipes_mix_with_more_entries(tmp_path):
     assert {"data.image_size=[192,192]", "loss.terms.contextual.downsample=3", "seed=1"} <= set(ov)
     assert bench.recipe_size("quickstart+real+neg@192", 64) == 192 and bench.recipe_size("quickstart", 64) == 128
     assert bench.recipe_size("sim", 64) == 64
+    evals = [tmp_path / "eval_a", tmp_path / "eval_b"]
+    for d in evals:
+        d.mkdir()
+        (d / "metrics.json").write_text("{}")
+    old = {"seed": 0, "ckpt": str(tmp_path / "best.ckpt"), "commit": "c7829f7", "train_wall_s": 2700.0}
+    assert bench.kept_row(old, tmp_path / "best.ckpt", False, evals) is old  # all reused: its commit stays
+    assert bench.kept_row(old, tmp_path / "best.ckpt", True, evals) is None  # trained now
+    assert bench.kept_row(old, tmp_path / "other.ckpt", False, evals) is None
+    assert bench.kept_row(None, tmp_path / "best.ckpt", False, evals) is None
+    (evals[1] / "metrics.json").unlink()
+    assert bench.kept_row(old, tmp_path / "best.ckpt", False, evals) is None  # a set scored anew
     assert not any(o.startswith("data.mix") for o in bench.recipe_overrides("quickstart", 0, tmp_path, ["timtrack_cc0"]))
     assert "data.mix=[{root:/k,share:0.5}]" in bench.recipe_overrides("quickstart", 0, tmp_path, ["timtrack_cc0"],
                                                                       ("{root:/k,share:0.5}",))
