@@ -84,19 +84,14 @@ def precheck(config_name: str, overrides: list[str]) -> list[Path]:
 def _cannot_create(folder: Path) -> str | None:
     """Why ``folder`` (missing) cannot be made, or ``None``: tried for real, then undone, so Hydra
     fails on nothing of its own (a read-only or missing mount, a file where a folder must be)."""
-    made: list[Path] = []
-    for p in reversed([folder, *folder.parents]):
-        if p.exists():
-            continue
+    missing = missing_folders(folder)
+    for i, p in enumerate(reversed(missing)):  # the outermost first
         try:
             p.mkdir()
         except OSError as e:
-            for q in reversed(made):
-                q.rmdir()
+            remove_empty(missing[len(missing) - i:])  # what was made before this one, leaf first
             return f"{e.strerror or type(e).__name__}: {e.filename or p}"
-        made.append(p)
-    for q in reversed(made):
-        q.rmdir()
+    remove_empty(missing)
     return None
 
 
