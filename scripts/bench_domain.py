@@ -6,6 +6,9 @@ Recipes:
   quickstart+real+neg  the same, a quarter of every epoch real needle-free frames (the training sources'
                  train files, empty masks), drawn by hard-negative mining (data.mix mine: true), and
                  Dice pooled over the batch (loss.terms.dice.reduction=batch)
+  quickstart+real+neg@192  the same at 192 x 192 px
+  quickstart+real+rot+neg  the same with each composite's real tissue turned by -40..40 degrees
+                 (sim.background.tissue_rotation_deg), so bright layers lie at needle-like angles
   sim            pure simulation, the paper's augmentation            } the older, cheaper budget:
   composite      half the sweeps composites on real backgrounds       } supervised phase only,
   composite+dr   composites + augment=domain                          } --epochs on --sweeps x --frames
@@ -59,6 +62,11 @@ RECIPES = {
                                 "data.root=${paths.data_dir}/quickstart-real-192px-seed${data.simulate.seed}",
                                 "loss.terms.dice.reduction=batch", "data.image_size=[192,192]",
                                 "data.simulate.image_size=[192,192]", "loss.terms.contextual.downsample=3"],
+    # + the composites' tissue turned by up to 40 degrees either way: real bright layers at needle-like angles
+    # as negatives (the +neg model marks frames of (c) turned by 20 or 35 degrees 6-14x as often as unturned)
+    "quickstart+real+rot+neg": ["experiment=quickstart", *REALISTIC, "sim.background.tissue_rotation_deg=[-40,40]",
+                                "data.root=${paths.data_dir}/quickstart-real-rot-seed${data.simulate.seed}",
+                                "loss.terms.dice.reduction=batch"],
     "sim": ["data.simulate.composite_fraction=0.0", "augment=paper"],
     "composite": ["data.simulate.composite_fraction=0.5", "augment=paper"],
     "composite+dr": ["data.simulate.composite_fraction=0.5", "augment=domain"],

@@ -446,3 +446,59 @@ def test_bad_rendering_options_name_their_key():
         SimConfig.from_dict({"background": {"blend": ["add"]}})
     with pytest.raises(ConfigError, match="sim.background.needle_psf='fancy'"):
         SimConfig.from_dict({"background": {"needle_psf": "fancy"}})
+
+
+def _ramp_background(shape=(300, 400), line_row=None) -> Background:
+    """Grey rising left to right (0.5 per column); with ``line_row``, a bright row marked as a hard negative."""
+    img = np.tile(20.0 + 0.5 * np.arange(shape[1]), (shape[0], 1)).astype(np.uint8)
+    hard = None
+    if line_row is not None:
+        img[line_row - 2:line_row + 3] = 250
+        hard = np.zeros(shape, bool)
+        hard[line_row - 2:line_row + 3] = True
+    return Background(img, hard, "synthetic", "ramp.png", CropBox.whole(img.shape))
+
+
+def _gradient_angle(image: np.ndarray) -> tuple[float, float]:
+    """The direction in which a planar grey ramp rises (degrees, counter-clockwise as displayed) and the
+    plane fit's largest residual (grey levels)."""
+    rows, cols = np.mgrid[: image.shape[0], : image.shape[1]]
+    a = np.column_stack([cols.ravel(), rows.ravel(), np.ones(image.size)])
+    coef, *_ = np.linalg.lstsq(a, image.ravel().astype(float), rcond=None)
+    return float(np.degrees(np.arctan2(-coef[1], coef[0]))), float(np.abs(a @ coef - image.ravel()).max())
+
+
+@pytest.mark.parametrize("angle", [30.0, -30.0, 45.0])
+def test_turned_tissue_is_the_field_turned_by_the_angle(angle):
+    """tissue_rotation_deg: the window is the field turned counter-clockwise by the angle, and every pixel
+    comes from inside the field (a ramp stays one plane: reflected or padded borders would fold it), even
+    when the whole field was asked for (window_scale 1)."""
+    cfg = _in_plane_cfg(no_needle_fraction=1.0, tissue_rotation_deg=angle)
+    for seed in range(3):
+        fr = composite_frame(_ramp_background(), cfg, np.random.default_rng(seed), (128, 128))
+        got, residual = _gradient_angle(fr.image)
+        assert got == pytest.approx(angle, abs=1.0)
+        assert residual < 2.0
+        assert fr.record["tissue_rotation_deg"] == angle and not fr.mask.any()
+    plain = composite_frame(_ramp_background(), _in_plane_cfg(no_needle_fraction=1.0), np.random.default_rng(0),
+                            (128, 128))
+    assert _gradient_angle(plain.image)[0] == pytest.approx(0.0, abs=0.5)
+    assert plain.record["tissue_rotation_deg"] == 0.0
+
+
+def test_turned_tissue_turns_its_hard_negative_mask_and_draws_angles_in_the_range():
+    from advseg.geometry import fit_line
+    from advseg.sim.composite import _tissue
+
+    bg = _ramp_background(line_row=150)
+    rng = np.random.default_rng(4)
+    _, tissue, hard = _tissue(bg, rng, 0.6, (128, 128), 25.0)
+    rows, cols = np.nonzero(hard)
+    _, (dx, dz) = fit_line(np.column_stack([cols, rows]).astype(float))
+    assert np.degrees(np.arctan2(-dz, dx)) % 180 == pytest.approx(25.0, abs=1.5)
+    far = ~cv2.dilate(hard.astype(np.uint8), np.ones((7, 7))).astype(bool)
+    assert np.median(tissue[hard]) > 240 and tissue[far].max() < 225  # the mask lies on the turned bright line
+    cfg = _in_plane_cfg(tissue_rotation_deg=[-40.0, 40.0])
+    angles = [composite_frame(bg, cfg, np.random.default_rng(s), (96, 96)).record["tissue_rotation_deg"]
+              for s in range(12)]
+    assert all(-40.0 <= a <= 40.0 for a in angles) and np.ptp(angles) > 30.0

@@ -37,6 +37,44 @@ def _window(bg: Background, rng: np.random.Generator, scale: float, aspect: floa
     return top, left, h, w
 
 
+def _turned_window(image: np.ndarray, rng: np.random.Generator, scale: float, aspect: float,
+                   angle_deg: float) -> tuple[tuple[int, int, int, int], np.ndarray]:
+    """A random window (top, left, height, width) of the field with the output's aspect ratio, turned by
+    ``angle_deg`` about its centre, and the matrix that samples it: the turned window's bounding box lies
+    inside the field (the window shrinks until it does), so no pixel comes from beyond the field's edge."""
+    H, W = image.shape
+    hmax, wmax = (H, H * aspect) if W / H >= aspect else (W / aspect, W)
+    h, w = hmax * scale, wmax * scale
+    c, s = abs(np.cos(np.radians(angle_deg))), abs(np.sin(np.radians(angle_deg)))
+    fit = min(1.0, (H - 1) / (h * c + w * s), (W - 1) / (w * c + h * s))
+    h, w = max(int(h * fit), 8), max(int(w * fit), 8)
+    bh, bw = h * c + w * s, w * c + h * s  # the turned window's bounding box
+    # centres in pixel coordinates (0 .. H-1), where cv2 puts its samples
+    cy = float(rng.uniform(bh / 2, max(H - 1 - bh / 2, bh / 2)))
+    cx = float(rng.uniform(bw / 2, max(W - 1 - bw / 2, bw / 2)))
+    m = cv2.getRotationMatrix2D((cx, cy), angle_deg, 1.0)
+    m[:, 2] += np.array([(w - 1) / 2 - cx, (h - 1) / 2 - cy])  # the window's centre to the output's centre
+    return (int(round(cy - (h - 1) / 2)), int(round(cx - (w - 1) / 2)), h, w), m
+
+
+def _tissue(bg: Background, rng: np.random.Generator, scale: float, shape: tuple[int, int],
+            angle_deg: float | None) -> tuple[tuple[int, int, int, int], np.ndarray, np.ndarray | None]:
+    """The window (top, left, h, w) of the background's field, its tissue resized to ``shape`` (float) and
+    its hard-negative mask (bool) when it has one; ``angle_deg`` turns the window (None: as it is)."""
+    rows, cols = shape
+    if angle_deg is None:
+        top, left, h, w = _window(bg, rng, scale, cols / rows)
+        tissue = bg.image[top:top + h, left:left + w]
+        hard = None if bg.hard_negative is None else bg.hard_negative[top:top + h, left:left + w].astype(np.float32)
+    else:
+        (top, left, h, w), m = _turned_window(bg.image, rng, scale, cols / rows, angle_deg)
+        tissue = cv2.warpAffine(bg.image, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        hard = None if bg.hard_negative is None else cv2.warpAffine(
+            bg.hard_negative.astype(np.float32), m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    hard_mask = None if hard is None else _resize(hard, shape) >= 0.5
+    return (top, left, h, w), _resize(tissue, shape).astype(np.float64), hard_mask
+
+
 def _resize(a: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     rows, cols = shape
     interp = cv2.INTER_AREA if a.shape[0] >= rows else cv2.INTER_LINEAR
@@ -109,11 +147,10 @@ def composite_frame(bg: Background, cfg: SimConfig, rng: np.random.Generator, sh
     """One composite frame of ``shape`` (rows, cols) on background ``bg``."""
     bc = cfg.background
     rows, cols = shape
-    top, left, h, w = _window(bg, rng, draw(rng, bc.window_scale), cols / rows)
-    tissue = _resize(bg.image[top:top + h, left:left + w], shape).astype(np.float64)
-    hard = None
-    if bg.hard_negative is not None:
-        hard = _resize(bg.hard_negative[top:top + h, left:left + w].astype(np.float32), shape) >= 0.5
+    scale = draw(rng, bc.window_scale)
+    # Drawn only when enabled, so the default (0) leaves every other frame's random stream as it was.
+    turn = draw(rng, bc.tissue_rotation_deg) if bc.tissue_rotation_deg != 0 else None
+    (top, left, h, w), tissue, hard = _tissue(bg, rng, scale, shape, turn)
 
     depth = draw(rng, bc.field_depth_mm)
     width = depth * cols / rows  # square pixels
@@ -182,7 +219,7 @@ def composite_frame(bg: Background, cfg: SimConfig, rng: np.random.Generator, sh
     record.update(kind="composite", background=bg.key, pixel_spacing_row_mm=float(sz), pixel_spacing_col_mm=float(sx),
                   assumed_dynamic_range_db=float(dr), field_crop=_box(bg.crop.top, bg.crop.left, bg.crop.height,
                                                                        bg.crop.width),
-                  field_window=_box(top, left, h, w), out_of_plane=bool(out_of_plane), transverse=bool(transverse),
+                  field_window=_box(top, left, h, w), tissue_rotation_deg=float(turn or 0.0), out_of_plane=bool(out_of_plane), transverse=bool(transverse),
                   hard_negative_px=int(hard.sum()) if hard is not None else 0,
                   beam_width_focus_mm=imaging["beam_width_focus_mm"])
     return Frame(image, mask, record)

@@ -209,6 +209,9 @@ class BackgroundConfig:
     shaft_gaps: Range = 0  # gaps in the shaft's echo per frame (e.g. [0, 3]); the mask keeps the whole shaft
     gap_mm: Range = field(default_factory=lambda: [1.0, 4.0])  # length of each gap along the shaft
     blend: list[str] = field(default_factory=lambda: ["envelope"])  # drawn per frame: envelope | max | screen
+    # The tissue window turned by this angle (degrees, counter-clockwise as displayed; e.g. [-40, 40]) before the
+    # needle is added, so that real bright layers also lie at needle-like angles, as negatives. 0: not turned.
+    tissue_rotation_deg: Range = 0
 
     def __post_init__(self):
         if self.needle_psf not in NEEDLE_PSFS:
