@@ -18,7 +18,8 @@ Test sets: (a) pure simulation, other seed; (b) composites on the held-out sourc
 (c) real needle-free frames never used in training (held-out files of the training sources and
 all of the held-out source), where any detected needle is a false positive (the false-needle share);
 (d) the shared real recording (../shared/real): its raw frames scored against the filled reference
-outlines of its outlined copy (advseg.data.importers.outlined), also with adapt=bn.
+outlines of its outlined copy (advseg.data.importers.outlined), also with adapt=bn; (f) the frames of
+(c) turned by -30 and +30 degrees, the false-needle share.
 
     python scripts/bench_domain.py [--seeds 0 1 2] [--recipes quickstart] [--hold-out usgra_ccby]
     python scripts/bench_domain.py --render      # rewrite benchmarks/domain.md from domain.json
@@ -72,6 +73,7 @@ RECIPES = {
     "composite+dr": ["data.simulate.composite_fraction=0.5", "augment=domain"],
     "composite+dr+pt": ["data.simulate.composite_fraction=0.5", "augment=domain"],
 }
+TURNS = (-30.0, 30.0)  # (f): (c)'s frames turned so that their level layers lie at needle-like angles
 METRICS = ("iou", "tip_error_mm", "recall", "precision", "axis_found")
 REAL = ROOT.parent / "shared" / "real"
 
@@ -122,7 +124,29 @@ def build_test_sets(work: Path, train_sources: list[str], held: str, size: int, 
     needle_free_folder(sets["c_real_needle_free"], "real needle-free frames",
                        {src: meta[src]["held_out"] if src != held else meta[src]["train"] + meta[src]["held_out"]
                         for src in train_sources + [held]})
+    sets["f_turned_needle_free"] = turned_folder(sets["c_real_needle_free"], work / "test_f_real_turned")
     return sets
+
+
+def turned_folder(src: Path, out: Path, angles: tuple[float, ...] = TURNS) -> Path:
+    """(f): each frame of the needle-free folder ``src`` turned by each angle about its centre, cropped to the
+    largest window of its aspect that lies inside the frame (no padded corners), with empty masks."""
+    from advseg.sim.composite import turned_window
+
+    if not (out / "dataset.json").exists():
+        (out / "images").mkdir(parents=True, exist_ok=True)
+        (out / "masks").mkdir(exist_ok=True)
+        for f in sorted((src / "images").glob("*.png")):
+            img = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
+            for a in angles:
+                rng = np.random.default_rng(0)  # the window is as large as fits, so its place barely varies
+                (_, _, h, w), m = turned_window(img.shape, rng, 1.0, img.shape[1] / img.shape[0], a)
+                turned = cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+                cv2.imwrite(str(out / "images" / f"{f.stem}_turned{a:+.0f}.png"), turned)
+                cv2.imwrite(str(out / "masks" / f"{f.stem}_turned{a:+.0f}.png"), np.zeros_like(turned))
+        info = json.loads((src / "dataset.json").read_text())
+        (out / "dataset.json").write_text(json.dumps({**info, "name": f"{info['name']}, turned by {list(angles)} deg"}))
+    return out
 
 
 def needle_free_folder(out: Path, name: str, picks: dict[str, list[str]]) -> Path:
@@ -210,6 +234,22 @@ def kept_row(row: dict | None, ckpt: Path, trained: bool, eval_dirs: list[Path])
     if trained or row is None or row.get("ckpt") != str(ckpt):
         return None
     return row if all((d / "metrics.json").exists() for d in eval_dirs) else None
+
+
+def training_of(row: dict | None, ckpt: Path, wall: float | None, commit: str, cpu: str) -> dict:
+    """Who trained ``ckpt``: now (``wall`` seconds at ``commit`` on ``cpu``), or the earlier json ``row`` of the
+    same checkpoint (its time, commit and CPU kept when only its scores are made anew); unknown otherwise."""
+    if wall is not None:
+        return {"train_wall_s": wall, "trained_at": commit, "trained_on": cpu}
+    if row is None or row.get("ckpt") != str(ckpt):
+        return {"train_wall_s": None, "trained_at": None, "trained_on": None}
+    if "trained_at" in row:
+        return {k: row.get(k) for k in ("train_wall_s", "trained_at", "trained_on")}
+    if row.get("train_wall_s") is None:  # an older row scored a checkpoint trained elsewhere
+        return {"train_wall_s": None, "trained_at": None, "trained_on": None}
+    # an older row with a training time was trained by the run that wrote it
+    return {"train_wall_s": row["train_wall_s"], "trained_at": row.get("commit"),
+            "trained_on": (row.get("hardware") or {}).get("processor")}
 
 
 def recipe_hash(run_dir: Path) -> str:
@@ -300,7 +340,9 @@ def main() -> None:
                 continue
             scores = {name: score(ckpt, root, run_dir / f"eval_{name}") for name, root in sets.items()}
             scores["d_real_needle_bn"] = score(ckpt, sets["d_real_needle"], run_dir / "eval_d_real_needle_bn", "bn")
-            row = {"seed": seed, "train_wall_s": wall, "ckpt": str(ckpt), "config_hash": recipe_hash(run_dir),
+            row = {"seed": seed, "ckpt": str(ckpt), "config_hash": recipe_hash(run_dir),
+                   **training_of(previous.get((recipe, seed)), ckpt, wall, results["commit"],
+                                 results["hardware"].get("processor", "?")),
                    "commit": results["commit"], "hardware": results["hardware"]}
             for name, s in scores.items():
                 row[name] = {m: s[m]["mean"] for m in METRICS}
@@ -310,6 +352,10 @@ def main() -> None:
             print(json.dumps({"recipe": recipe, **row}), flush=True)
         results["recipes"][recipe] = per_seed
         write_markdown(results, args.out)
+
+
+def _short(commit: str | None) -> str:
+    return f"`{commit[:7]}`" if commit else "-"
 
 
 def _ms(values: list[float]) -> str:
@@ -347,15 +393,17 @@ def write_markdown(results: dict, out: Path) -> None:
         "the filled reference outlines of its outlined copy (another network's output, a rough reference), every "
         "outlined frame; `axis` is the share whose fitted needle lies within 3 degrees and 2 mm of the "
         "reference's axis; `+bn` re-estimates the batch-norm statistics on 64 of the recording's frames "
-        "(`adapt=bn`).",
+        "(`adapt=bn`);",
+        f"- (f) (c)'s frames turned by {' and '.join(f'{a:+.0f}' for a in TURNS)} degrees (cropped inside the frame): "
+        "their level bright layers at needle-like angles; the false-needle share.",
         "",
     ]
     header = ["recipe", "config hash", "(a) IoU", "(b) IoU", "(b) tip error (mm)", "(c)/(e) false-needle share",
-              "(d) IoU", "(d) recall", "(d) precision", "(d) axis", "(d)+bn IoU", "(d)+bn axis"]
+              "(d) IoU", "(d) recall", "(d) precision", "(d) axis", "(d)+bn IoU", "(d)+bn axis", "(f) false-needle share, turned"]
     cols = [("a_sim", "iou"), ("b_heldout_source", "iou"), ("b_heldout_source", "tip_error_mm"),
             ("c_real_needle_free", "false_needle_share"), ("d_real_needle", "iou"), ("d_real_needle", "recall"),
             ("d_real_needle", "precision"), ("d_real_needle", "axis_found"), ("d_real_needle_bn", "iou"),
-            ("d_real_needle_bn", "axis_found")]
+            ("d_real_needle_bn", "axis_found"), ("f_turned_needle_free", "false_needle_share")]
 
     def cell(rows: list[dict], k: str, m: str) -> str:
         return _ms([r[k][m] if k in r else None for r in rows])
@@ -365,12 +413,13 @@ def write_markdown(results: dict, out: Path) -> None:
         hashes = sorted({r.get("config_hash", "?") for r in rows})
         table.append([recipe, ", ".join(f"`{h}`" for h in hashes)] + [cell(rows, k, m) for k, m in cols])
         per_seed += [[recipe, r["seed"], f"`{r.get('commit', results['commit'])[:7]}`",
+                      _short(training_of(r, Path(str(r.get("ckpt"))), None, "", "")["trained_at"]),
                       r.get("hardware", results["hardware"]).get("processor", "?")]
                      + [cell([r], k, m).split(" ")[0] for k, m in cols] for r in rows]
     lines += md_table(header, table)
     lines += ["", "Targets (issue #26): (d) IoU >= 0.3 and axis >= 0.8 out of the box; (c)/(e) <= 0.10; "
               "(b) >= 0.6; (a) within 0.05 of the `sim` recipe.", "", "Per seed:", ""]
-    lines += md_table(["recipe", "seed", "commit", "CPU"] + header[2:], per_seed)
+    lines += md_table(["recipe", "seed", "scored at", "trained at", "CPU"] + header[2:], per_seed)
     n_d = {r.get("d_real_needle", {}).get("n_frames") for rows in results["recipes"].values() for r in rows}
     lines += ["", f"(d) frames scored: {', '.join(str(n) for n in sorted(v for v in n_d if v))}. Checkpoints and "
               "each set's `per_image.csv` and overlays under `outputs/bench_domain/<recipe>-seed<k>/`; the numbers "

@@ -193,6 +193,17 @@ def test_recipe_overrides_merge_the_recipes_mix_with_more_entries(tmp_path):
     assert bench.kept_row(None, tmp_path / "best.ckpt", False, evals) is None
     (evals[1] / "metrics.json").unlink()
     assert bench.kept_row(old, tmp_path / "best.ckpt", False, evals) is None  # a set scored anew
+    # a row scored anew keeps who trained its checkpoint; a checkpoint trained now is this commit's
+    old["hardware"] = {"processor": "Xeon"}
+    assert bench.training_of(old, tmp_path / "best.ckpt", None, "new", "EPYC") == {
+        "train_wall_s": 2700.0, "trained_at": "c7829f7", "trained_on": "Xeon"}
+    assert bench.training_of(old, tmp_path / "best.ckpt", 60.0, "new", "EPYC") == {
+        "train_wall_s": 60.0, "trained_at": "new", "trained_on": "EPYC"}
+    assert bench.training_of(old, tmp_path / "other.ckpt", None, "new", "EPYC")["trained_at"] is None
+    assert bench.training_of({**old, "train_wall_s": None}, tmp_path / "best.ckpt", None, "new", "EPYC") == {
+        "train_wall_s": None, "trained_at": None, "trained_on": None}  # trained elsewhere: not guessed
+    rescored = {**old, "commit": "later", **bench.training_of(old, tmp_path / "best.ckpt", None, "later", "EPYC")}
+    assert bench.training_of(rescored, tmp_path / "best.ckpt", None, "newer", "EPYC")["trained_at"] == "c7829f7"
     assert not any(o.startswith("data.mix") for o in bench.recipe_overrides("quickstart", 0, tmp_path, ["timtrack_cc0"]))
     assert "data.mix=[{root:/k,share:0.5}]" in bench.recipe_overrides("quickstart", 0, tmp_path, ["timtrack_cc0"],
                                                                       ("{root:/k,share:0.5}",))

@@ -37,12 +37,13 @@ def _window(bg: Background, rng: np.random.Generator, scale: float, aspect: floa
     return top, left, h, w
 
 
-def _turned_window(image: np.ndarray, rng: np.random.Generator, scale: float, aspect: float,
-                   angle_deg: float) -> tuple[tuple[int, int, int, int], np.ndarray]:
+def turned_window(field: tuple[int, int], rng: np.random.Generator, scale: float, aspect: float,
+                  angle_deg: float) -> tuple[tuple[int, int, int, int], np.ndarray]:
     """A random window (top, left, height, width) of the field with the output's aspect ratio, turned by
     ``angle_deg`` about its centre, and the matrix that samples it: the turned window's bounding box lies
-    inside the field (the window shrinks until it does), so no pixel comes from beyond the field's edge."""
-    H, W = image.shape
+    inside the field (the window shrinks until it does), so no pixel comes from beyond the field's edge.
+    ``field``: (rows, cols); the matrix is ``cv2.warpAffine``'s, to an output of (width, height)."""
+    H, W = field
     hmax, wmax = (H, H * aspect) if W / H >= aspect else (W / aspect, W)
     h, w = hmax * scale, wmax * scale
     c, s = abs(np.cos(np.radians(angle_deg))), abs(np.sin(np.radians(angle_deg)))
@@ -67,7 +68,7 @@ def _tissue(bg: Background, rng: np.random.Generator, scale: float, shape: tuple
         tissue = bg.image[top:top + h, left:left + w]
         hard = None if bg.hard_negative is None else bg.hard_negative[top:top + h, left:left + w].astype(np.float32)
     else:
-        (top, left, h, w), m = _turned_window(bg.image, rng, scale, cols / rows, angle_deg)
+        (top, left, h, w), m = turned_window(bg.image.shape, rng, scale, cols / rows, angle_deg)
         tissue = cv2.warpAffine(bg.image, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         hard = None if bg.hard_negative is None else cv2.warpAffine(
             bg.hard_negative.astype(np.float32), m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
