@@ -64,7 +64,7 @@ RECIPES = {
                                 "loss.terms.dice.reduction=batch", "data.image_size=[192,192]",
                                 "data.simulate.image_size=[192,192]", "loss.terms.contextual.downsample=3"],
     # + the composites' tissue turned by up to 40 degrees either way: real bright layers at needle-like angles
-    # as negatives (the +neg model marks frames of (c) turned by 20 or 35 degrees 6-14x as often as unturned)
+    # as negatives (the +neg model finds a needle on 0.52 of (f)'s turned frames, on 0.095 of them unturned)
     "quickstart+real+rot+neg": ["experiment=quickstart", *REALISTIC, "sim.background.tissue_rotation_deg=[-40,40]",
                                 "data.root=${paths.data_dir}/quickstart-real-rot-seed${data.simulate.seed}",
                                 "loss.terms.dice.reduction=batch"],
@@ -131,7 +131,7 @@ def build_test_sets(work: Path, train_sources: list[str], held: str, size: int, 
 def turned_folder(src: Path, out: Path, angles: tuple[float, ...] = TURNS) -> Path:
     """(f): each frame of the needle-free folder ``src`` turned by each angle about its centre, cropped to the
     largest window of its aspect that lies inside the frame (no padded corners), with empty masks."""
-    from advseg.sim.composite import turned_window
+    from advseg.sim.composite import sample_turned, turned_window
 
     if not (out / "dataset.json").exists():
         (out / "images").mkdir(parents=True, exist_ok=True)
@@ -141,7 +141,7 @@ def turned_folder(src: Path, out: Path, angles: tuple[float, ...] = TURNS) -> Pa
             for a in angles:
                 rng = np.random.default_rng(0)  # the window is as large as fits, so its place barely varies
                 (_, _, h, w), m = turned_window(img.shape, rng, 1.0, img.shape[1] / img.shape[0], a)
-                turned = cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+                turned = sample_turned(img, m, (h, w))
                 cv2.imwrite(str(out / "images" / f"{f.stem}_turned{a:+.0f}.png"), turned)
                 cv2.imwrite(str(out / "masks" / f"{f.stem}_turned{a:+.0f}.png"), np.zeros_like(turned))
         info = json.loads((src / "dataset.json").read_text())
@@ -236,20 +236,28 @@ def kept_row(row: dict | None, ckpt: Path, trained: bool, eval_dirs: list[Path])
     return row if all((d / "metrics.json").exists() for d in eval_dirs) else None
 
 
+TRAINING = ("train_wall_s", "trained_at", "trained_on")
+
+
+def recorded_training(row: dict) -> dict:
+    """Who trained a json row's checkpoint, as the row records it; an older row without ``trained_at`` was
+    trained by the run that wrote it when it has a training time, else elsewhere (unknown, not guessed)."""
+    if "trained_at" in row:
+        return {k: row.get(k) for k in TRAINING}
+    if row.get("train_wall_s") is None:
+        return dict.fromkeys(TRAINING)
+    return {"train_wall_s": row["train_wall_s"], "trained_at": row.get("commit"),
+            "trained_on": (row.get("hardware") or {}).get("processor")}
+
+
 def training_of(row: dict | None, ckpt: Path, wall: float | None, commit: str, cpu: str) -> dict:
     """Who trained ``ckpt``: now (``wall`` seconds at ``commit`` on ``cpu``), or the earlier json ``row`` of the
     same checkpoint (its time, commit and CPU kept when only its scores are made anew); unknown otherwise."""
     if wall is not None:
         return {"train_wall_s": wall, "trained_at": commit, "trained_on": cpu}
     if row is None or row.get("ckpt") != str(ckpt):
-        return {"train_wall_s": None, "trained_at": None, "trained_on": None}
-    if "trained_at" in row:
-        return {k: row.get(k) for k in ("train_wall_s", "trained_at", "trained_on")}
-    if row.get("train_wall_s") is None:  # an older row scored a checkpoint trained elsewhere
-        return {"train_wall_s": None, "trained_at": None, "trained_on": None}
-    # an older row with a training time was trained by the run that wrote it
-    return {"train_wall_s": row["train_wall_s"], "trained_at": row.get("commit"),
-            "trained_on": (row.get("hardware") or {}).get("processor")}
+        return dict.fromkeys(TRAINING)
+    return recorded_training(row)
 
 
 def recipe_hash(run_dir: Path) -> str:
@@ -413,7 +421,7 @@ def write_markdown(results: dict, out: Path) -> None:
         hashes = sorted({r.get("config_hash", "?") for r in rows})
         table.append([recipe, ", ".join(f"`{h}`" for h in hashes)] + [cell(rows, k, m) for k, m in cols])
         per_seed += [[recipe, r["seed"], f"`{r.get('commit', results['commit'])[:7]}`",
-                      _short(training_of(r, Path(str(r.get("ckpt"))), None, "", "")["trained_at"]),
+                      _short(recorded_training(r)["trained_at"]),
                       r.get("hardware", results["hardware"]).get("processor", "?")]
                      + [cell([r], k, m).split(" ")[0] for k, m in cols] for r in rows]
     lines += md_table(header, table)

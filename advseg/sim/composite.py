@@ -29,12 +29,17 @@ NEEDLE_TEXTURE = 0.3  # relative complex fluctuation of the needle echo (steel s
 def _window(bg: Background, rng: np.random.Generator, scale: float, aspect: float) -> tuple[int, int, int, int]:
     """A random sub-window (top, left, height, width) of the field with the output's aspect ratio."""
     H, W = bg.image.shape
-    hmax, wmax = (H, H * aspect) if W / H >= aspect else (W / aspect, W)
+    hmax, wmax = _largest(H, W, aspect)
     h, w = max(int(round(hmax * scale)), 8), max(int(round(wmax * scale)), 8)
     h, w = min(h, H), min(w, W)
     top = int(rng.integers(0, H - h + 1))
     left = int(rng.integers(0, W - w + 1))
     return top, left, h, w
+
+
+def _largest(H: int, W: int, aspect: float) -> tuple[float, float]:
+    """The height and width of the largest window of ``aspect`` (width / height) in an H x W field."""
+    return (H, H * aspect) if W / H >= aspect else (W / aspect, W)
 
 
 def turned_window(field: tuple[int, int], rng: np.random.Generator, scale: float, aspect: float,
@@ -44,7 +49,7 @@ def turned_window(field: tuple[int, int], rng: np.random.Generator, scale: float
     inside the field (the window shrinks until it does), so no pixel comes from beyond the field's edge.
     ``field``: (rows, cols); the matrix is ``cv2.warpAffine``'s, to an output of (width, height)."""
     H, W = field
-    hmax, wmax = (H, H * aspect) if W / H >= aspect else (W / aspect, W)
+    hmax, wmax = _largest(H, W, aspect)
     h, w = hmax * scale, wmax * scale
     c, s = abs(np.cos(np.radians(angle_deg))), abs(np.sin(np.radians(angle_deg)))
     fit = min(1.0, (H - 1) / (h * c + w * s), (W - 1) / (w * c + h * s))
@@ -58,6 +63,12 @@ def turned_window(field: tuple[int, int], rng: np.random.Generator, scale: float
     return (int(round(cy - (h - 1) / 2)), int(round(cx - (w - 1) / 2)), h, w), m
 
 
+def sample_turned(a: np.ndarray, m: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
+    """The turned window (``hw``: height, width) that :func:`turned_window`'s matrix ``m`` samples from ``a``.
+    Every sample lies inside ``a``; the replicated border only meets bilinear weights at its last pixel."""
+    return cv2.warpAffine(a, m, (hw[1], hw[0]), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
 def _tissue(bg: Background, rng: np.random.Generator, scale: float, shape: tuple[int, int],
             angle_deg: float | None) -> tuple[tuple[int, int, int, int], np.ndarray, np.ndarray | None]:
     """The window (top, left, h, w) of the background's field, its tissue resized to ``shape`` (float) and
@@ -69,9 +80,8 @@ def _tissue(bg: Background, rng: np.random.Generator, scale: float, shape: tuple
         hard = None if bg.hard_negative is None else bg.hard_negative[top:top + h, left:left + w].astype(np.float32)
     else:
         (top, left, h, w), m = turned_window(bg.image.shape, rng, scale, cols / rows, angle_deg)
-        tissue = cv2.warpAffine(bg.image, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        hard = None if bg.hard_negative is None else cv2.warpAffine(
-            bg.hard_negative.astype(np.float32), m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        tissue = sample_turned(bg.image, m, (h, w))
+        hard = None if bg.hard_negative is None else sample_turned(bg.hard_negative.astype(np.float32), m, (h, w))
     hard_mask = None if hard is None else _resize(hard, shape) >= 0.5
     return (top, left, h, w), _resize(tissue, shape).astype(np.float64), hard_mask
 
