@@ -9,6 +9,8 @@ Recipes:
   quickstart+real+neg@192  the same at 192 x 192 px
   quickstart+real+rot+neg  the same with each composite's real tissue turned by -40..40 degrees
                  (sim.background.tissue_rotation_deg), so bright layers lie at needle-like angles
+  quickstart+real+neg+look  +neg with the look-alike head (loss.lookalike.weight=1): the aponeurosis masks
+                 of dltrack_apache (composites on its frames and its mined negatives) as a second target
   sim            pure simulation, the paper's augmentation            } the older, cheaper budget:
   composite      half the sweeps composites on real backgrounds       } supervised phase only,
   composite+dr   composites + augment=domain                          } --epochs on --sweeps x --frames
@@ -68,6 +70,11 @@ RECIPES = {
     "quickstart+real+rot+neg": ["experiment=quickstart", *REALISTIC, "sim.background.tissue_rotation_deg=[-40,40]",
                                 "data.root=${paths.data_dir}/quickstart-real-rot-seed${data.simulate.seed}",
                                 "loss.terms.dice.reduction=batch"],
+    # + a second head marking the real aponeuroses (lookalikes/): the same frames as +neg (the look-alike masks
+    # draw no random numbers), simulated into a folder of its own because the older folders have no lookalikes/
+    "quickstart+real+neg+look": ["experiment=quickstart", *REALISTIC,
+                                 "data.root=${paths.data_dir}/quickstart-real-look-seed${data.simulate.seed}",
+                                 "loss.terms.dice.reduction=batch", "loss.lookalike.weight=1.0"],
     "sim": ["data.simulate.composite_fraction=0.0", "augment=paper"],
     "composite": ["data.simulate.composite_fraction=0.5", "augment=paper"],
     "composite+dr": ["data.simulate.composite_fraction=0.5", "augment=domain"],
@@ -150,9 +157,17 @@ def turned_folder(src: Path, out: Path, angles: tuple[float, ...] = TURNS) -> Pa
 
 
 def needle_free_folder(out: Path, name: str, picks: dict[str, list[str]]) -> Path:
-    """A dataset folder of background-library frames (``picks``: source -> file names) with empty masks."""
+    """A dataset folder of background-library frames (``picks``: source -> file names) with empty masks; a
+    source's ``masks/`` (real bright lines) become the frames' ``lookalikes/``, added where they are missing."""
     from advseg.sim.backgrounds import LIBRARY
 
+    for src, names in picks.items():
+        for n in names:
+            look, dest = LIBRARY / src / "masks" / n, out / "lookalikes" / f"{src}__{Path(n).stem}.png"
+            if look.is_file() and not dest.exists():
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                mask = cv2.imread(str(look), cv2.IMREAD_GRAYSCALE)
+                cv2.imwrite(str(dest), ((mask > 0) * 255).astype(np.uint8))
     if not (out / "dataset.json").exists():
         (out / "images").mkdir(parents=True, exist_ok=True)
         (out / "masks").mkdir(exist_ok=True)
@@ -195,7 +210,7 @@ def recipe_overrides(recipe: str, seed: int, work: Path, train_sources: list[str
     """``train.py`` overrides of a quickstart-budget recipe for one seed (training sources only, no logger);
     ``mix``: more ``data.mix`` entries (``{root:DIR,share:S}``) beside the recipe's own."""
     entries = list(mix)
-    if recipe.split("@")[0].endswith("+neg"):
+    if "+neg" in recipe.split("@")[0]:
         entries.insert(0, f"{{root:{negatives_folder(work, train_sources)},share:0.25,mine:true}}")
     extra = [f"data.mix=[{','.join(entries)}]"] if entries else []
     return [*RECIPES[recipe], f"seed={seed}", f"data.simulate.seed={seed}",

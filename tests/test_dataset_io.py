@@ -34,11 +34,14 @@ def test_same_seed_same_bytes_and_other_seed_differs(tmp_path):
 
 
 def test_worker_processes_write_the_same_bytes_as_one_process(tmp_path):
-    """Sweeps rendered in two spawned processes (simulated and composite ones) give the serial dataset."""
+    """Sweeps rendered in two spawned processes (simulated and composite ones) give the serial dataset, the
+    look-alike masks of the composites on backgrounds with aponeurosis masks included."""
     kw = dict(n_sweeps=5, frames_per_sweep=3, image_size=(64, 72), mode="both", composite_fraction=0.4, seed=5)
     serial = _digest(simulate_dataset(tmp_path / "serial", SimConfig(), workers=1, **kw))
     parallel = _digest(simulate_dataset(tmp_path / "parallel", SimConfig(), workers=2, **kw))
-    assert len(serial) == 2 * 15 + 2 and serial == parallel
+    looks = [k for k in serial if k.startswith("lookalikes/")]
+    assert len(serial) == 2 * 15 + 2 + len(looks) and serial == parallel
+    assert 0 < len(looks) <= 6  # composites only (2 sweeps x 3 frames), those on dltrack_apache frames
     modes = {r["mode"] for r in read_manifest(tmp_path / "parallel")}
     assert modes == {"composite", "insertion", "transverse"}
 

@@ -11,6 +11,7 @@ import numpy as np
 from .format import (
     IMAGE_DIR,
     INFO_FILE,
+    LOOKALIKE_DIR,
     MANIFEST_FILE,
     MASK_DIR,
     DatasetError,
@@ -118,6 +119,7 @@ def check_dataset(root: str | Path) -> CheckReport:
         total_px += shape[0] * shape[1]
         with_needle += n > 0
 
+    _check_lookalikes(root, images, p)
     sweeps = _check_manifest(root, set(images), p)
     frac = needle_px / total_px if total_px else 0.0
     rep.summary = {
@@ -131,6 +133,25 @@ def check_dataset(root: str | Path) -> CheckReport:
         "class_imbalance": f"1:{(1 - frac) / frac:.0f}" if frac > 0 else "no needle pixels",
     }
     return rep
+
+
+def _check_lookalikes(root: Path, images: dict[str, Path], problems: list[str]) -> None:
+    """Optional ``lookalikes/<id>.png``: one channel, two values, an image of the same stem and size."""
+    for stem, path in sorted(list_stems(root / LOOKALIKE_DIR).items()):
+        if stem not in images:
+            problems.append(f"{path}: look-alike mask without an image")
+            continue
+        try:
+            look, img = read_png(path), read_png(images[stem])
+        except ValueError as e:
+            problems.append(str(e))
+            continue
+        if look.ndim == 3:
+            problems.append(f"{path}: look-alike mask has {look.shape[2]} channels (single channel required)")
+        elif look.shape != img.shape[:2]:
+            problems.append(f"{path}: size {look.shape} differs from image {images[stem].name} {img.shape[:2]}")
+        elif len(values := np.unique(look)) > 2 or (len(values) == 2 and values[0] != 0):
+            problems.append(f"{path}: look-alike mask has {len(values)} values; expected 0 and one positive value")
 
 
 def _check_manifest(root: Path, ids: set[str], problems: list[str]) -> set[str] | None:

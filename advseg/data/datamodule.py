@@ -16,6 +16,7 @@ from .check import check_dataset
 from .crop import find_imaging_region
 from .format import (
     IMAGE_DIR,
+    LOOKALIKE_DIR,
     MASK_DIR,
     DatasetInfo,
     frame_file,
@@ -37,10 +38,13 @@ def frame_modes(root: Path) -> dict[str, str]:
 
 
 class NeedleDataset(Dataset):
-    """Frames of one split: ``{"image": 1xHxW float, "mask": 1xHxW float, "id": str, "mode": str}``.
+    """Frames of one split: ``{"image": 1xHxW float, "mask": 1xHxW float, "id": str, "mode": str,
+    "lookalike": 1xHxW float, "lookalike_known": float}``.
 
     ``mode`` is the frame's kind from the manifest (``insertion``, ``transverse``, ``composite``;
-    empty when unknown), so validation can report each kind of frame on its own.
+    empty when unknown), so validation can report each kind of frame on its own. ``lookalike`` is the
+    frame's ``lookalikes/<id>.png`` (needle-like lines that are not a needle), cropped, resized and
+    augmented with the mask; ``lookalike_known`` is 0 (and ``lookalike`` empty) for a frame without one.
 
     Order: read -> crop to the imaging field (``crop=auto``) -> normalise -> aspect-preserving
     resize -> augment (train only) -> pad. A key
@@ -61,34 +65,48 @@ class NeedleDataset(Dataset):
         self.root, self.ids = Path(root), list(ids)
         self.letterbox, self.augment, self.normalisation, self.seed = letterbox, augment, normalisation, int(seed)
         self.crop, self.modes = crop, dict(modes or {})
+        self.lookalikes = set(list_stems(self.root / LOOKALIKE_DIR))
 
     def __len__(self) -> int:
         return len(self.ids)
 
     def load(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Native-resolution normalised image and boolean mask (the imaging field only with ``crop=auto``)."""
+        return self._read(i)[:2]
+
+    def _read(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """:meth:`load` plus the frame's boolean look-alike mask (None where it has no file)."""
         fid = self.ids[i]
         raw = read_png(frame_file(self.root / IMAGE_DIR, fid))
         mask = read_png(frame_file(self.root / MASK_DIR, fid)) > 0
+        look = read_png(frame_file(self.root / LOOKALIKE_DIR, fid)) > 0 if fid in self.lookalikes else None
         if self.crop == "auto":
             box = find_imaging_region(raw)
             raw, mask = box.crop(raw), box.crop(mask)
-        return normalise(raw, self.normalisation), mask
+            look = None if look is None else box.crop(look)
+        return normalise(raw, self.normalisation), mask, look
 
     def __getitem__(self, key: int) -> dict[str, Any]:
         epoch, i = divmod(int(key), len(self.ids))
-        img, mask = self.load(i)
+        img, mask, look = self._read(i)
         p = self.letterbox.params(img.shape)
         img = self.letterbox.resize(img, p)
         mask = self.letterbox.resize(mask.astype(np.float32), p) >= 0.5
+        if look is not None:
+            look = self.letterbox.resize(look.astype(np.float32), p) >= 0.5
         if self.augment is not None:
             self.augment.set_random_seed(item_seed(self.seed, epoch, i))
-            out = self.augment(image=img, mask=mask.astype(np.uint8))
-            img, mask = out["image"], out["mask"] > 0
+            # The look-alike moves with the needle mask: one two-channel mask through the same transforms.
+            target = mask.astype(np.uint8) if look is None else np.stack([mask, look], axis=-1).astype(np.uint8)
+            out = self.augment(image=img, mask=target)
+            img, target = out["image"], out["mask"] > 0
+            mask, look = (target, None) if look is None else (target[..., 0], target[..., 1])
         img = self.letterbox.pad(np.ascontiguousarray(img, dtype=np.float32), p)
         mask = self.letterbox.pad(mask.astype(np.float32), p)
+        look_px = np.zeros_like(mask) if look is None else self.letterbox.pad(look.astype(np.float32), p)
         return {"image": torch.from_numpy(img)[None], "mask": torch.from_numpy(mask)[None], "id": self.ids[i],
-                "mode": self.modes.get(self.ids[i], "")}
+                "mode": self.modes.get(self.ids[i], ""), "lookalike": torch.from_numpy(look_px)[None],
+                "lookalike_known": torch.tensor(float(look is not None))}
 
 
 class MixedDataset(Dataset):

@@ -5,6 +5,8 @@ DIR/images/<id>.png     8- or 16-bit grayscale B-mode frames
 DIR/masks/<id>.png      same names; 0 = background, any single positive value = needle
 DIR/dataset.json        {"pixel_spacing_mm": [row, col], "name": ..., "description": ...}
 DIR/manifest.csv        optional: id, sweep, frame (+ ground-truth columns for simulated data)
+DIR/lookalikes/<id>.png optional, per frame: real needle-like lines that are not a needle (an auxiliary
+                        training target, ``loss.lookalike``); a frame without a file has none known
 ```
 Images and masks are paired by file stem, never by listing order.
 """
@@ -28,8 +30,9 @@ import numpy as np
 from ..folders import missing_folders, remove_empty
 
 IMAGE_DIR, MASK_DIR, INFO_FILE, MANIFEST_FILE = "images", "masks", "dataset.json", "manifest.csv"
+LOOKALIKE_DIR = "lookalikes"
 EXTENSIONS = (".png",)
-DATASET_ITEMS = (IMAGE_DIR, MASK_DIR, INFO_FILE, MANIFEST_FILE)
+DATASET_ITEMS = (IMAGE_DIR, MASK_DIR, INFO_FILE, MANIFEST_FILE, LOOKALIKE_DIR)
 
 
 class DatasetError(ValueError):
@@ -196,11 +199,13 @@ def read_manifest(root: Path) -> list[dict[str, str]] | None:
 
 @dataclass
 class ImportedFrame:
-    """One frame for :func:`write_dataset`: image, boolean needle mask and its manifest columns."""
+    """One frame for :func:`write_dataset`: image, boolean needle mask, its manifest columns and,
+    where known, a boolean mask of needle-like lines that are not a needle (``lookalikes/``)."""
 
     image: np.ndarray
     mask: np.ndarray
     record: dict = field(default_factory=dict)
+    lookalike: np.ndarray | None = None
 
 
 def _encode_png(img: np.ndarray, name: str = "frame") -> bytes:
@@ -232,6 +237,11 @@ def write_dataset(out: Path, frames: Iterable[tuple[str, object]], info: dict, o
         for fid, fr in frames:
             (stage / IMAGE_DIR / f"{fid}.png").write_bytes(_encode_png(fr.image, f"{IMAGE_DIR}/{fid}.png"))
             (stage / MASK_DIR / f"{fid}.png").write_bytes(_encode_png(fr.mask.astype(np.uint8) * 255, f"{MASK_DIR}/{fid}.png"))
+            look = getattr(fr, "lookalike", None)
+            if look is not None:
+                (stage / LOOKALIKE_DIR).mkdir(exist_ok=True)
+                (stage / LOOKALIKE_DIR / f"{fid}.png").write_bytes(
+                    _encode_png(look.astype(np.uint8) * 255, f"{LOOKALIKE_DIR}/{fid}.png"))
             rows.append({"id": fid, **fr.record})
         keys = ["id", "sweep", "frame"] + sorted({k for r in rows for k in r} - {"id", "sweep", "frame"})
         with (stage / MANIFEST_FILE).open("w", newline="") as f:
@@ -245,7 +255,8 @@ def write_dataset(out: Path, frames: Iterable[tuple[str, object]], info: dict, o
             trash.mkdir(exist_ok=True)
             os.replace(out / name, trash / name)
         for name in DATASET_ITEMS:
-            os.replace(stage / name, out / name)
+            if (stage / name).exists():  # lookalikes/ only where a frame has one
+                os.replace(stage / name, out / name)
         shutil.rmtree(trash, ignore_errors=True)
         done = True
     finally:

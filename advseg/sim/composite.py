@@ -233,7 +233,9 @@ def composite_frame(bg: Background, cfg: SimConfig, rng: np.random.Generator, sh
                   field_window=_box(top, left, h, w), tissue_rotation_deg=float(turn or 0.0), out_of_plane=bool(out_of_plane), transverse=bool(transverse),
                   hard_negative_px=int(hard.sum()) if hard is not None else 0,
                   beam_width_focus_mm=imaging["beam_width_focus_mm"])
-    return Frame(image, mask, record)
+    # The look-alike target: the real bright lines of the window, minus any pixel the needle covers.
+    lookalike = None if hard is None else hard & ~mask.astype(bool)
+    return Frame(image, mask, record, lookalike)
 
 
 def _box(top: int, left: int, h: int, w: int) -> str:

@@ -23,11 +23,13 @@ LOG_RAYLEIGH_MEAN_DB = -2.51  # E[20 log10 |S|] for a unit-power complex Gaussia
 
 @dataclass
 class Frame:
-    """A rendered frame: 8-bit image, boolean needle mask and the ground-truth record."""
+    """A rendered frame: 8-bit image, boolean needle mask and the ground-truth record; ``lookalike``
+    (boolean, composites on a background with hard-negative masks only) marks real needle-like lines."""
 
     image: np.ndarray
     mask: np.ndarray
     record: dict
+    lookalike: np.ndarray | None = None
 
 
 def beam_width(z: np.ndarray, imaging: dict) -> np.ndarray:

@@ -32,6 +32,7 @@ from ..metrics.pixel import MaskStats
 from ..models import Discriminator, build_generator
 from .errors import NonFiniteLossError
 from .interrupt import last_checkpoint
+from .lookalike import LookalikeHead
 from .optim import (
     PHASE_OPTIMIZERS,
     build_optimizer,
@@ -78,6 +79,10 @@ class AdvSegModule(pl.LightningModule):
             self.generator.to(memory_format=self.memory_format)
             self.seg_loss.to(memory_format=self.memory_format)
         self.lambda_adv = self.seg_loss.adversarial_weight
+        look_w = float((loss.get("lookalike") or {}).get("weight", 0.0))
+        self.lookalike = LookalikeHead(self.generator, look_w) if look_w > 0 else None
+        if self.lookalike is not None and channels_last:
+            self.lookalike.to(memory_format=self.memory_format)
         self.supervised_epochs = int(phases.get("supervised_epochs", 40))
         self.adversarial_epochs = int(phases.get("adversarial_epochs", 40))
         self.g_steps, self.d_steps = int(phases.get("g_steps", 1)), int(phases.get("d_steps", 1))
@@ -122,9 +127,20 @@ class AdvSegModule(pl.LightningModule):
         return y
 
     # -- optimisation ---------------------------------------------------------------------
+    def generator_parameters(self) -> list[nn.Parameter]:
+        """What the generator's optimizers update: the generator and, with ``loss.lookalike``, its look-alike head."""
+        return [*self.generator.parameters(), *(self.lookalike.parameters() if self.lookalike is not None else ())]
+
+    def _with_lookalike(self, total: torch.Tensor, parts: dict, batch: dict) -> torch.Tensor:
+        """``total`` plus the weighted look-alike loss of the generator's last forward (logged as ``lookalike``)."""
+        if self.lookalike is None:
+            return total
+        parts["lookalike"] = self.lookalike.loss(batch)
+        return total + self.lookalike.weight * parts["lookalike"]
+
     def configure_optimizers(self):
         o, sch = self.hparams.optim, self.hparams.scheduler or {}
-        params = {"supervised": self.generator.parameters, "generator": self.generator.parameters,
+        params = {"supervised": self.generator_parameters, "generator": self.generator_parameters,
                   "discriminator": self.discriminator.parameters}
         opts = [build_optimizer(o[k], params[k](), f"optim.{k}") for k in PHASE_OPTIMIZERS]
         steps = self._steps_per_epoch()
@@ -177,8 +193,9 @@ class AdvSegModule(pl.LightningModule):
         if self.phase == self.SUPERVISED:
             logits = self.generator(x)
             total, parts = self.seg_loss(logits, y)
+            total = self._with_lookalike(total, parts, batch)
             self._check_finite({"total": total, **parts})
-            self._update(opt_sup, total, self.generator.parameters())
+            self._update(opt_sup, total, self.generator_parameters())
             self.log_dict({f"train/{k}": v.detach() for k, v in parts.items()}, on_epoch=True, on_step=False,
                           batch_size=n)
             self.log("train/loss", total.detach(), on_epoch=True, on_step=False, prog_bar=True, batch_size=n)
@@ -188,6 +205,7 @@ class AdvSegModule(pl.LightningModule):
             self.toggle_optimizer(opt_g)
             logits = self.generator(x)
             seg, parts = self.seg_loss(logits, y)
+            seg = self._with_lookalike(seg, parts, batch)
             fake_logits = self._d(torch.sigmoid(logits), x)
             adv = generator_adversarial_loss(fake_logits)
             extra = {}
@@ -197,7 +215,7 @@ class AdvSegModule(pl.LightningModule):
                 adv = adv + extra["adversarial_target"]
             total = seg + self.lambda_adv * adv
             self._check_finite({"total": total, "adversarial": adv, **extra, **parts})
-            self._update(opt_g, total, self.generator.parameters())
+            self._update(opt_g, total, self.generator_parameters())
             self.untoggle_optimizer(opt_g)
         probs = torch.sigmoid(logits).detach()
         for _ in range(self.d_steps):

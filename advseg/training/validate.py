@@ -79,6 +79,7 @@ def validate_train_config(cfg: DictConfig) -> None:
     for name, term in (to_plain(select(cfg, "loss.terms")) or {}).items():
         if isinstance(term, dict) and "weight" in term:
             check_number(f"loss.terms.{name}.weight", term["weight"], low=0.0)
+    check_number("loss.lookalike.weight", select(cfg, "loss.lookalike.weight", 0.0), low=0.0)
     for phase in ("supervised", "generator", "discriminator"):
         node = select(cfg, f"optim.{phase}")
         if node is None or "_target_" not in node:

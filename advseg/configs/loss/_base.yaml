@@ -11,3 +11,6 @@ terms:
     band_width: 0.8        # cx only
     downsample: 1          # area-pool both masks by this factor before VGG19 (its cost falls with the square)
   adversarial: {weight: 0.0}   # lambda_adv of Eq. (5), used in phase 2
+# A second head on the decoder marks the frames' known needle look-alikes (lookalikes/<id>.png: real
+# bright tissue lines) with BCE + batch Dice, this weight times it added to the generator's loss.
+lookalike: {weight: 0.0}
