@@ -137,6 +137,11 @@ def test_the_lookalike_head_learns_only_from_known_frames_and_leaves_the_generat
     with torch.no_grad():
         torch.testing.assert_close(with_head.generator(x), without.generator(x), rtol=0, atol=0)
     assert with_head.lookalike._features is None  # nothing is kept from an evaluation forward
+    needle, lk = with_head.lookalike.predict(with_head.generator, x)
+    with torch.no_grad():
+        torch.testing.assert_close(needle, torch.sigmoid(without.generator(x)), rtol=0, atol=0)
+        dec = with_head.generator.decoder(with_head.generator.encoder(x))
+        torch.testing.assert_close(lk, torch.sigmoid(with_head.lookalike.head(dec)))
     look = torch.zeros(2, 1, 64, 64)
     look[:, :, 40:43, 5:60] = 1
     with_head.train()

@@ -207,6 +207,21 @@ def test_recipe_overrides_merge_the_recipes_mix_with_more_entries(tmp_path):
     assert not any(o.startswith("data.mix") for o in bench.recipe_overrides("quickstart", 0, tmp_path, ["timtrack_cc0"]))
     assert "data.mix=[{root:/k,share:0.5}]" in bench.recipe_overrides("quickstart", 0, tmp_path, ["timtrack_cc0"],
                                                                       ("{root:/k,share:0.5}",))
+    # +neg+look: the mined negatives too, the look-alike head on, and dltrack_apache's aponeurosis masks as
+    # the negatives' lookalikes/ (timtrack_cc0 has none)
+    import cv2
+    import numpy as np
+
+    from advseg.sim.backgrounds import LIBRARY
+
+    look = tmp_path / "look"
+    ov = bench.recipe_overrides("quickstart+real+neg+look", 0, look, ["timtrack_cc0", "dltrack_apache"])
+    assert "loss.lookalike.weight=1.0" in ov and any(o.startswith(f"data.mix=[{{root:{look / 'train_negatives'}")
+                                                      for o in ov)
+    written = sorted((look / "train_negatives" / "lookalikes").iterdir())
+    assert written and all(p.name.startswith("dltrack_apache__") for p in written)
+    src = LIBRARY / "dltrack_apache" / "masks" / (written[0].name.split("__", 1)[1])
+    np.testing.assert_array_equal(cv2.imread(str(written[0]), 0) > 0, cv2.imread(str(src), 0) > 0)
 
 
 def test_a_benchmark_rerun_is_not_dirty_from_the_results_it_rewrote(tmp_path):

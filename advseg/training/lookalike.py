@@ -52,3 +52,14 @@ class LookalikeHead(nn.Module):
         logits = self.head(feats[known])
         target = batch["lookalike"].to(logits.device)[known].to(logits.dtype)
         return self.bce(logits, target) + self.dice(logits, target)
+
+    @torch.no_grad()
+    def predict(self, generator: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Needle and look-alike probabilities of the batch ``x``, both heads on the same decoder features."""
+        feats: dict[str, torch.Tensor] = {}
+        handle = generator.segmentation_head.register_forward_pre_hook(lambda m, a: feats.__setitem__("f", a[0]))
+        try:
+            needle = torch.sigmoid(generator(x))
+        finally:
+            handle.remove()
+        return needle, torch.sigmoid(self.head(feats["f"]))
