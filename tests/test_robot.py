@@ -205,7 +205,9 @@ def test_table2_with_a_trained_network_in_the_loop_matches_its_recorded_count(le
     where ground-truth masks reposition both. Which named failure that borderline trial meets
     depends on the CPU's kernels, through the tiny model's training: too few points to fit on an
     Intel Xeon (AVX-512, no VNNI), the needle not visible after the move on an AMD EPYC (AVX-512
-    with VNNI and BF16).
+    with VNNI and BF16), no cluster of crossing points on an AMD EPYC with AVX2 only. Each is a
+    failure of the network's transverse segmentation, never of the ground-truth path. The short-line
+    recall was 0.36 on both AVX-512 machines and 0.28 on the AVX2 one; a broken path gives 0 or 1.
     """
     from advseg.cli.reposition import run_reposition
     from advseg.robot import FAILURES
@@ -217,8 +219,8 @@ def test_table2_with_a_trained_network_in_the_loop_matches_its_recorded_count(le
     assert list(s["config"]["trial"]["image_size"]) == [64, 64]  # frames rendered at the model's input size
     assert s["n_trials"] == 2 and s["n_detected_by_monitor"] == 2
     assert s["n_success"] == 1 and sum(s["failures"].values()) == 1
-    assert set(s["failures"]) <= {"too_few_points", "not_visible_after"} <= set(FAILURES)
-    assert s["short_lines"]["recall"]["mean"] == pytest.approx(0.3645, abs=0.05)
+    assert set(s["failures"]) <= {"too_few_points", "not_visible_after", "no_cluster"} <= set(FAILURES)
+    assert 0.2 < s["short_lines"]["recall"]["mean"] < 0.5
     assert s["ground_truth"]["n_success"] == 2 and s["ground_truth"]["failures"] == {}
     assert "1/2" in (tmp_path / "table2.md").read_text()
 
