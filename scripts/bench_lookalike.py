@@ -104,7 +104,7 @@ def main() -> None:
     cv2.imwrite(str(args.out / "lookalike.png"), cv2.resize(np.concatenate(picture, 0), None, fx=2, fy=2,
                                                             interpolation=cv2.INTER_NEAREST))
     header = ["seed", "set", "frames", "needle px/frame", "look-alike px/frame", "needle px also look-alike",
-              "frames with a needle", "reference by needle head", "reference by look-alike head"]
+              "frames with needle pixels", "reference by needle head", "reference by look-alike head"]
     rows = [[seed, name, s["frames"], f"{s['needle_px']:.1f}", f"{s['lookalike_px']:.1f}",
              f"{s['needle_px_also_lookalike']:.3f}", f"{s['frames_needle']:.3f}",
              f"{s['reference_by_needle']:.3f}" if "reference_by_needle" in s else "-",
