@@ -68,20 +68,28 @@ def _check_pair(img_path: Path, mask_path: Path, problems: list[str]):
                         else f"{img_path}: grey frame stored with {img.shape[2]} equal channels; the format stores "
                              "one channel (re-save it as grayscale, or import it with scripts/import_data.py)")
         img = None
-    if mask is not None and mask.ndim == 3:
-        problems.append(f"{mask_path}: mask has {mask.shape[2]} channels (single channel required)")
-        mask = None
     if img is None or mask is None:
         return None
-    if img.shape[:2] != mask.shape[:2]:
-        problems.append(f"{mask_path}: size {mask.shape[:2]} differs from image {img_path.name} {img.shape[:2]}")
+    if not _mask_ok(mask, mask_path, img_path, img.shape[:2], "mask", problems):
         return None
+    return int(np.count_nonzero(mask)), img.shape[:2]
+
+
+def _mask_ok(mask: np.ndarray, path: Path, img_path: Path, shape: tuple[int, int], kind: str,
+             problems: list[str]) -> bool:
+    """One channel, the image's size, 0 and at most one positive value; else a problem naming ``path``."""
+    if mask.ndim == 3:
+        problems.append(f"{path}: {kind} has {mask.shape[2]} channels (single channel required)")
+        return False
+    if tuple(shape) != mask.shape[:2]:
+        problems.append(f"{path}: size {mask.shape[:2]} differs from image {img_path.name} {tuple(shape)}")
+        return False
     values = np.unique(mask)
     if len(values) > 2 or (len(values) == 2 and values[0] != 0):
         shown = ", ".join(str(v) for v in values[:6]) + (" ..." if len(values) > 6 else "")
-        problems.append(f"{mask_path}: mask has {len(values)} values ({shown}); expected 0 and one positive value")
-        return None
-    return int(np.count_nonzero(mask)), img.shape[:2]
+        problems.append(f"{path}: {kind} has {len(values)} values ({shown}); expected 0 and one positive value")
+        return False
+    return True
 
 
 def check_dataset(root: str | Path) -> CheckReport:
@@ -108,18 +116,20 @@ def check_dataset(root: str | Path) -> CheckReport:
         p.append(f"{masks[stem]}: mask without an image")
 
     sizes: Counter = Counter()
+    shapes: dict[str, tuple[int, int]] = {}
     needle_px, total_px, with_needle = 0, 0, 0
     for stem in sorted(set(images) & set(masks)):
         res = _check_pair(images[stem], masks[stem], p)
         if res is None:
             continue
         n, shape = res
+        shapes[stem] = shape
         sizes[f"{shape[0]}x{shape[1]}"] += 1
         needle_px += n
         total_px += shape[0] * shape[1]
         with_needle += n > 0
 
-    _check_lookalikes(root, images, p)
+    _check_lookalikes(root, images, shapes, p)
     sweeps = _check_manifest(root, set(images), p)
     frac = needle_px / total_px if total_px else 0.0
     rep.summary = {
@@ -135,23 +145,21 @@ def check_dataset(root: str | Path) -> CheckReport:
     return rep
 
 
-def _check_lookalikes(root: Path, images: dict[str, Path], problems: list[str]) -> None:
-    """Optional ``lookalikes/<id>.png``: one channel, two values, an image of the same stem and size."""
+def _check_lookalikes(root: Path, images: dict[str, Path], shapes: dict[str, tuple[int, int]],
+                      problems: list[str]) -> None:
+    """Optional ``lookalikes/<id>.png``, checked as masks against their image (``shapes``: the valid pairs')."""
     for stem, path in sorted(list_stems(root / LOOKALIKE_DIR).items()):
         if stem not in images:
             problems.append(f"{path}: look-alike mask without an image")
             continue
+        if stem not in shapes:  # its image or needle mask is already reported
+            continue
         try:
-            look, img = read_png(path), read_png(images[stem])
+            look = read_png(path)
         except ValueError as e:
             problems.append(str(e))
             continue
-        if look.ndim == 3:
-            problems.append(f"{path}: look-alike mask has {look.shape[2]} channels (single channel required)")
-        elif look.shape != img.shape[:2]:
-            problems.append(f"{path}: size {look.shape} differs from image {images[stem].name} {img.shape[:2]}")
-        elif len(values := np.unique(look)) > 2 or (len(values) == 2 and values[0] != 0):
-            problems.append(f"{path}: look-alike mask has {len(values)} values; expected 0 and one positive value")
+        _mask_ok(look, path, images[stem], shapes[stem], "look-alike mask", problems)
 
 
 def _check_manifest(root: Path, ids: set[str], problems: list[str]) -> set[str] | None:
