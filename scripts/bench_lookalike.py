@@ -32,7 +32,7 @@ def load(ckpt: Path):
 
     module = AdvSegModule.load_from_checkpoint(ckpt, map_location="cpu", strict=False).eval()
     if module.lookalike is None:
-        raise SystemExit(f"{ckpt}: trained without loss.lookalike (no look-alike head)")
+        raise ValueError(f"{ckpt}: trained without loss.lookalike (no look-alike head)")
     return module
 
 
@@ -92,8 +92,11 @@ def main() -> None:
     for seed in args.seeds:
         ckpt = args.work / f"{args.recipe}-seed{seed}" / "checkpoints" / "best.ckpt"
         if not ckpt.is_file():
-            raise SystemExit(f"{ckpt}: missing; train it with scripts/bench_domain.py --recipes {args.recipe}")
-        module = load(ckpt)
+            ap.error(f"{ckpt}: missing; train it with `python scripts/bench_domain.py --recipes {args.recipe}` first")
+        try:
+            module = load(ckpt)
+        except ValueError as e:
+            ap.error(str(e))
         results["seeds"][seed] = {name: summarise(list(frames(module, args.work / folder, args.every)))
                                   for name, folder in SETS.items()}
         if not picture:
