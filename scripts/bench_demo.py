@@ -48,6 +48,14 @@ ISA_ENV = {"native": {}, "avx2": {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU
                                   "MKL_ENABLE_INSTRUCTIONS": "AVX2"}}
 
 
+def without_redundant_avx2(kernels: list[str], native_capability: str) -> tuple[list[str], bool]:
+    """Drop the ``avx2`` kernel runs where torch's native kernels already are AVX2 (they would repeat ``native``)."""
+    if native_capability.upper() != "AVX2":
+        return kernels, False
+    kept = [k for k in kernels if k.split(":")[-1] != "avx2"]
+    return kept, len(kept) < len(kernels)
+
+
 def env_for(isa: str, pythonpath: Path = ROOT) -> dict[str, str]:
     return {**os.environ, "NO_ALBUMENTATIONS_UPDATE": "1", "PYTHONHASHSEED": "0", "PYTHONPATH": str(pythonpath),
             **ISA_ENV[isa]}
@@ -207,7 +215,9 @@ def report(res: dict, args) -> str:
              f"--whole {args.whole} --before-ref {args.before_ref} --steps {args.steps}` at commit `{res['commit']}`.", "",
              f"CPU: {describe_hardware(res['hardware'])}. `avx2` rows limit torch, oneDNN and MKL to AVX2 kernels "
              "(`ATEN_CPU_CAPABILITY=avx2 ONEDNN_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2`), as on a CPU "
-             "without AVX-512; the clock, caches and memory stay this machine's.", "",
+             "without AVX-512; the clock, caches and memory stay this machine's." +
+             (" This CPU's native kernels already are AVX2, so its `avx2` runs were skipped as repeats of `native`."
+              if res.get("avx2_skipped") else ""), "",
              "`before`: the quickstart recipe and code of commit `" + args.before_ref + "`; `after`: this commit's. "
              "Before's breakdown runs its settings (" + ", ".join(f"`{o}`" for o in BEFORE_OVERRIDES) +
              ", one simulation process) on the current code.", ""]
@@ -280,11 +290,15 @@ def main() -> None:
     from advseg.provenance import git_commit, hardware
 
     parts, recipes = args.parts.split(","), args.recipes.split(",")
+    capability = str(hardware()["cpu_capability"])
+    isas, skipped_b = without_redundant_avx2(args.isa.split(","), capability)
+    wholes, skipped_w = without_redundant_avx2(args.whole.split(","), capability)
     work = Path(tempfile.mkdtemp(prefix="bench_demo_"))
-    res: dict = {"commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(), "whole": [], "breakdown": {}}
+    res: dict = {"commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(), "whole": [], "breakdown": {},
+                 "avx2_skipped": skipped_b or skipped_w}
     try:
         if "breakdown" in parts:
-            for isa in args.isa.split(","):
+            for isa in isas:
                 res["breakdown"][isa] = {}
                 for r in recipes:
                     dest = work / f"breakdown_{r}_{isa}.json"
@@ -295,7 +309,7 @@ def main() -> None:
                     res["breakdown"][isa][r] = json.loads(dest.read_text())
                     print(f"breakdown {r} ({isa}): {sum(res['breakdown'][isa][r]['run_s'].values()):.0f} s", flush=True)
         if "whole" in parts:
-            for pair in args.whole.split(","):
+            for pair in wholes:
                 r, isa = pair.split(":")
                 res["whole"].append(whole_command(r, isa, work, args.before_ref))
                 w = res["whole"][-1]

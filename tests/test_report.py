@@ -245,3 +245,17 @@ def test_a_benchmark_rerun_is_not_dirty_from_the_results_it_rewrote(tmp_path):
     assert git_commit(tmp_path, ignore=("benchmarks/",)) == clean
     (tmp_path / "code.py").write_text("a = 2\n")
     assert git_commit(tmp_path, ignore=("benchmarks/",)) == clean + "+dirty"
+
+
+def test_demo_benchmark_skips_avx2_runs_only_where_native_kernels_are_avx2():
+    """scripts/bench_demo.py: on an AVX2-only CPU the `avx2` runs would repeat `native`; elsewhere they are kept."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_demo", ROOT / "scripts" / "bench_demo.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    wholes = ["before:native", "after:native", "after:avx2"]
+    assert bench.without_redundant_avx2(wholes, "AVX2") == (["before:native", "after:native"], True)
+    assert bench.without_redundant_avx2(wholes, "AVX512") == (wholes, False)
+    assert bench.without_redundant_avx2(["native", "avx2"], "avx2") == (["native"], True)
+    assert bench.without_redundant_avx2(["native"], "AVX2") == (["native"], False)
