@@ -108,8 +108,10 @@ def breakdown(recipe: str, work: Path, steps: int) -> dict:
     from advseg.metrics.pixel import MaskStats
     from advseg.sim import SimConfig, simulate_spec
     from advseg.provenance import hardware
+    from advseg.jobs.schemas import register_schemas
     from advseg.training.run import build_datamodule, build_module
 
+    register_schemas()
     cfg = compose_config("demo", RECIPES[recipe] + [f"paths.output_dir={work / 'probe'}",
                                                     f"paths.data_dir={work / f'data_{recipe}'}"])
     data = to_dict(cfg.data)
@@ -161,7 +163,23 @@ def breakdown(recipe: str, work: Path, steps: int) -> dict:
         discriminator_loss(module._d(module.real_masks(y), x), module._d(torch.sigmoid(logits).detach(), x)).backward()
         opt_d.step()
 
-    t_dice, t_full, t_adv = (_median_time(f, steps) for f in (step_dice, step_full, step_adversarial))
+    # The contextual loss and the discriminator are timed on their own, not as differences of two step
+    # medians: on a slow machine a step varies by more than the discriminator costs.
+    with torch.no_grad():
+        fixed_logits, real = gen(x), module.real_masks(y)
+    fake = torch.sigmoid(fixed_logits)
+
+    def step_contextual():  # VGG19 features of prediction and target, backward to the prediction
+        seg.terms["contextual"](fixed_logits.clone().requires_grad_(True), y).backward()
+
+    def step_discriminator():  # D's share of the G step (forward, backward to its input), then the D step
+        generator_adversarial_loss(module._d(fake.clone().requires_grad_(True), x)).backward()
+        opt_d.zero_grad(set_to_none=True)
+        discriminator_loss(module._d(real, x), module._d(fake, x)).backward()
+        opt_d.step()
+
+    t_dice, t_full, t_adv, t_cl, t_d = (_median_time(f, steps) for f in (step_dice, step_full, step_adversarial,
+                                                                         step_contextual, step_discriminator))
     with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as tp:
         for _ in range(3):
             step_full()
@@ -191,13 +209,13 @@ def breakdown(recipe: str, work: Path, steps: int) -> dict:
             "frames": n_frames, "train_frames": len(dm.datasets["train"]), "val_frames": len(dm.datasets["val"]),
             "steps_per_epoch": n_steps, "epochs": {"supervised": sup, "adversarial": adv},
             "simulate_s": sim_s, "data_epoch_s": data_epoch_s, "data_top": data_top,
-            "step_s": {"generator_dice": t_dice, "contextual": t_full - t_dice, "supervised": t_full,
-                       "adversarial": t_adv, "discriminator": t_adv - t_full},
+            "step_s": {"generator_dice": t_dice, "contextual": t_cl, "supervised": t_full,
+                       "adversarial": t_adv, "discriminator": t_d},
             "validation_s": val_s, "checkpoint_s": ckpt_s, "ops": op_rows,
             # one run: every epoch loads data, steps, validates and writes last.ckpt (and sometimes a best file)
             "run_s": {"simulate": sim_s, "data": (sup + adv) * data_epoch_s,
-                      "generator_dice": (sup + adv) * n_steps * t_dice, "contextual": (sup + adv) * n_steps * (t_full - t_dice),
-                      "discriminator": adv * n_steps * (t_adv - t_full), "validation": (sup + adv) * val_s,
+                      "generator_dice": (sup + adv) * n_steps * t_dice, "contextual": (sup + adv) * n_steps * t_cl,
+                      "discriminator": adv * n_steps * t_d, "validation": (sup + adv) * val_s,
                       "checkpoints": (sup + adv) * ckpt_s}}
 
 
@@ -238,7 +256,8 @@ def report(res: dict, args) -> str:
     for isa, parts in (res.get("breakdown") or {}).items():
         lines += [f"## Breakdown ({isa} kernels)", "",
                   "Median of the repeated measurements on real batches of the recipe's data, scaled to its epochs "
-                  "(the per-run column is what one `make demo` spends there).", ""]
+                  "(the per-run column is what one `make demo` spends there). The contextual loss and the "
+                  "discriminator are timed on their own; the other rows are whole steps and passes.", ""]
         rows = []
         keys = [("simulate", "simulation of the training data"), ("data", "data loading + augmentation"),
                 ("generator_dice", "generator forward/backward + Dice + Adam"),

@@ -65,9 +65,11 @@ def bare(args) -> None:
     from advseg.metrics.pixel import MaskStats
     from advseg.models import Discriminator, build_generator
     from advseg.training.optim import build_scheduler
+    from advseg.jobs.schemas import register_schemas
     from advseg.training.run import DATAMODULE_KEYS, ensure_data
 
     out = Path(args.bare_out)
+    register_schemas()
     cfg = compose_config("train", overrides(args, out))
     torch.manual_seed(int(cfg.seed))
     np.random.seed(int(cfg.seed))
@@ -82,6 +84,9 @@ def bare(args) -> None:
     disc_cfg = {k: v for k, v in to_dict(cfg.discriminator).items() if not k.startswith("real_")}
     disc = Discriminator(**{**disc_cfg, "input_size": list(shape)})
     seg = SegmentationLoss(to_dict(cfg.loss)["terms"])
+    fmt = torch.channels_last if cfg.get("channels_last", False) else torch.contiguous_format  # as the module does
+    gen.to(memory_format=fmt)
+    seg.to(memory_format=fmt)
     o = to_dict(cfg.optim)
     opts = {k: instantiate({**o[k], "params": list((disc if k == "discriminator" else gen).parameters())})
             for k in ("supervised", "generator", "discriminator")}
@@ -95,7 +100,7 @@ def bare(args) -> None:
         train_dl.sampler.set_epoch(epoch)
         gen.train(), disc.train()
         for batch in train_dl:
-            x, y = batch["image"], batch["mask"]
+            x, y = batch["image"].contiguous(memory_format=fmt), batch["mask"]
             if epoch < n_sup:
                 loss, _ = seg(gen(x), y)
                 opts["supervised"].zero_grad(set_to_none=True)
@@ -117,7 +122,7 @@ def bare(args) -> None:
         stats.reset()
         with torch.no_grad():
             for batch in val_dl:
-                stats.update(torch.sigmoid(gen(batch["image"])), batch["mask"])
+                stats.update(torch.sigmoid(gen(batch["image"].contiguous(memory_format=fmt))), batch["mask"])
         iou = MaskStats.summarise(stats.sums)["iou"]
         torch.save({"generator": gen.state_dict(), "discriminator": disc.state_dict(), "epoch": epoch, "iou": iou},
                    out / "last.pt")
@@ -164,8 +169,10 @@ def main() -> None:
     sys.path.insert(0, str(ROOT))
     from advseg.config import compose_config, to_dict
     from advseg.report.benchmark import produced_by, provenance, write_report
+    from advseg.jobs.schemas import register_schemas
     from advseg.training.run import ensure_data
 
+    register_schemas()
     work = Path(tempfile.mkdtemp(prefix="bench_overhead_"))
     cfg = compose_config("train", overrides(args, work / "probe"))
     ensure_data(to_dict(cfg.data), to_dict(cfg.sim))  # simulated once, outside both timings

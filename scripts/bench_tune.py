@@ -23,14 +23,22 @@ sys.path.insert(0, str(ROOT))
 from advseg.report.benchmark import produced_by, provenance, write_report  # noqa: E402
 
 
-def run(out: Path, trials: int, pruner: str, extra: list[str]) -> dict:
+def study_config(out: Path, trials: int, pruner: str, extra: list[str]):
+    """The composed ``tune`` config of one study and its command-line overrides."""
     from advseg.config import compose_config
-    from advseg.jobs.tuning import run_tune
+    from advseg.jobs.schemas import register_schemas
 
     over = ["experiment=quickstart", f"n_trials={trials}", f"paths.output_dir={out}", f"pruner.name={pruner}",
             "pruner.n_startup_trials=2", "pruner.n_warmup_steps=1", "logger=none", "trainer.enable_progress_bar=false",
             *extra]
-    cfg = compose_config("tune", over)
+    register_schemas()  # sim=, needle=, ... are structured configs: composing outside the CLI needs them registered
+    return compose_config("tune", over), over
+
+
+def run(out: Path, trials: int, pruner: str, extra: list[str]) -> dict:
+    from advseg.jobs.tuning import run_tune
+
+    cfg, over = study_config(out, trials, pruner, extra)
     t0 = time.time()
     report = run_tune(cfg, over)
     return summarise(out, pruner, report, time.time() - t0)
