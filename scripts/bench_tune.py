@@ -1,8 +1,9 @@
 """Pruned search vs the paper's full random search, at equal trial counts, on a small quickstart.
 
 Both studies use the same random sampler seed, so they propose the same hyperparameters; the
-pruned one (median pruner on val/iou per epoch) stops unpromising trials early. Reported: the best
-value each reached and the compute each used (wall time and training epochs).
+pruned one (median pruner on val/iou per epoch of the adversarial phase) stops unpromising trials
+early. Reported: the best value each reached and the compute each used (wall time and training
+epochs).
 
     python scripts/bench_tune.py [--trials 8] [--out benchmarks]
 """
@@ -23,13 +24,21 @@ sys.path.insert(0, str(ROOT))
 from advseg.report.benchmark import produced_by, provenance, write_report  # noqa: E402
 
 
+# The pruner judges only the adversarial phase (advseg.tune.pruning), after a warm-up of WARMUP of its
+# epochs: with no judged epoch after the warm-up no trial could be pruned, and the two searches would
+# be the same search.
+WARMUP = 1
+SMALL = ["phases.supervised_epochs=2", "phases.adversarial_epochs=3", "data.simulate.n_sweeps=12",
+         "data.simulate.frames_per_sweep=12"]
+
+
 def study_config(out: Path, trials: int, pruner: str, extra: list[str]):
     """The composed ``tune`` config of one study and its command-line overrides."""
     from advseg.config import compose_config
     from advseg.jobs.schemas import register_schemas
 
     over = ["experiment=quickstart", f"n_trials={trials}", f"paths.output_dir={out}", f"pruner.name={pruner}",
-            "pruner.n_startup_trials=2", "pruner.n_warmup_steps=1", "logger=none", "trainer.enable_progress_bar=false",
+            "pruner.n_startup_trials=2", f"pruner.n_warmup_steps={WARMUP}", "logger=none", "trainer.enable_progress_bar=false",
             *extra]
     register_schemas()  # sim=, needle=, ... are structured configs: composing outside the CLI needs them registered
     return compose_config("tune", over), over
@@ -63,8 +72,7 @@ def main() -> None:
     ap.add_argument("--work", default=str(ROOT / "outputs" / "bench_tune"))
     ap.add_argument("--recount", action="store_true", help="re-summarise finished studies in --work (keeps wall times)")
     args = ap.parse_args()
-    small = ["phases.supervised_epochs=3", "phases.adversarial_epochs=1", "data.simulate.n_sweeps=12",
-             "data.simulate.frames_per_sweep=12"]
+    small = SMALL
     work = Path(args.work)
     if args.recount:
         old = json.loads((Path(args.out) / "tune.json").read_text())
@@ -83,7 +91,8 @@ def main() -> None:
                "pruned": run(work / "pruned", args.trials, "median", small)}
     res["compute_ratio_pruned_over_full"] = res["pruned"]["wall_s"] / res["full"]["wall_s"]
     lines = ["# Pruned vs full random search", "", f"{res['trials']} trials each, random sampler seed 0 (same proposals), "
-             f"`{res['setting']}`. {produced_by(res)}", "",
+             f"`{res['setting']}`; the median pruner (2 start-up trials, warm-up {WARMUP} epoch) judges the "
+             f"adversarial phase's epochs. {produced_by(res)}", "",
              "| search | best val IoU | trials complete / pruned / failed | training epochs | wall time (s) |",
              "|---|---|---|---|---|"]
     for k in ("full", "pruned"):

@@ -262,15 +262,18 @@ def test_demo_benchmark_skips_avx2_runs_only_where_native_kernels_are_avx2():
 
 
 def test_tune_benchmark_composes_its_study_in_a_fresh_process(tmp_path):
-    """scripts/bench_tune.py composes ``tune`` outside the CLI (no conftest registering the structured configs)."""
+    """scripts/bench_tune.py composes ``tune`` outside the CLI (no conftest registering the structured configs),
+    with an adversarial phase longer than the pruner's warm-up (else nothing could be pruned)."""
     import subprocess
     import sys
 
     code = ("import importlib.util, pathlib, sys; s = importlib.util.spec_from_file_location('b', sys.argv[1]); "
             "m = importlib.util.module_from_spec(s); s.loader.exec_module(m); "
-            "cfg, over = m.study_config(pathlib.Path(sys.argv[2]), 3, 'median', []); "
-            "print(cfg.n_trials, cfg.pruner.name, 'sim' in cfg)")
+            "cfg, over = m.study_config(pathlib.Path(sys.argv[2]), 3, 'median', m.SMALL); "
+            "print(cfg.n_trials, cfg.pruner.name, 'sim' in cfg, "
+            "cfg.phases.adversarial_epochs > cfg.pruner.n_warmup_steps)")
     proc = subprocess.run([sys.executable, "-c", code, str(ROOT / "scripts" / "bench_tune.py"), str(tmp_path)],
                           cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert proc.stdout.split() == ["3", "median", "True"]
+    # the pruner judges the adversarial phase after its warm-up: that phase must have an epoch to judge
+    assert proc.stdout.split() == ["3", "median", "True", "True"]
