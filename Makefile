@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml constraints.txt
 install: $(STAMP)
 
 # Simulate the quickstart data (when missing), train AdvSeg-Net on it (both phases), evaluate the best
-# model on held-out sweeps (composites on held-out real backgrounds) and print a summary (~17 min on 2 cores).
+# model on held-out sweeps (composites on held-out real backgrounds) and print a summary (5-22 min on 2 cores, by CPU: README).
 demo: $(STAMP)
 	$(PY) scripts/demo.py paths.output_dir=outputs/quickstart
 
@@ -28,7 +28,7 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow || test $$? -eq 5  # exit 5 would mean no test is marked slow
 
-# Timings (about 1 h on 2 cores, then bench_demo's three whole demos); each script rewrites its whole
+# Timings (about 1 h 20 min on a 2-core AVX2-only CPU, then bench_demo's whole demos); each script rewrites its whole
 # benchmarks/<name>.md and .json, keeping the "## Commentary" section.
 bench: $(STAMP)
 	$(PY) scripts/bench_data.py
