@@ -65,11 +65,9 @@ def bare(args) -> None:
     from advseg.metrics.pixel import MaskStats
     from advseg.models import Discriminator, build_generator
     from advseg.training.optim import build_scheduler
-    from advseg.jobs.schemas import register_schemas
     from advseg.training.run import DATAMODULE_KEYS, ensure_data
 
     out = Path(args.bare_out)
-    register_schemas()
     cfg = compose_config("train", overrides(args, out))
     torch.manual_seed(int(cfg.seed))
     np.random.seed(int(cfg.seed))
@@ -162,6 +160,9 @@ def main() -> None:
     ap.add_argument("--bare-out", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--no-profile", action="store_true")
     args = ap.parse_args()
+    from advseg.jobs.schemas import register_schemas
+
+    register_schemas()  # both paths compose configs outside the CLI
     if args.bare:
         bare(args)
         return
@@ -169,10 +170,8 @@ def main() -> None:
     sys.path.insert(0, str(ROOT))
     from advseg.config import compose_config, to_dict
     from advseg.report.benchmark import produced_by, provenance, write_report
-    from advseg.jobs.schemas import register_schemas
     from advseg.training.run import ensure_data
 
-    register_schemas()
     work = Path(tempfile.mkdtemp(prefix="bench_overhead_"))
     cfg = compose_config("train", overrides(args, work / "probe"))
     ensure_data(to_dict(cfg.data), to_dict(cfg.sim))  # simulated once, outside both timings

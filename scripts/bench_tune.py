@@ -27,7 +27,7 @@ from advseg.report.benchmark import produced_by, provenance, write_report  # noq
 # The pruner judges only the adversarial phase (advseg.tune.pruning), after a warm-up of WARMUP of its
 # epochs: with no judged epoch after the warm-up no trial could be pruned, and the two searches would
 # be the same search.
-WARMUP = 1
+WARMUP, STARTUP = 1, 2  # pruner warm-up (epochs of the judged phase) and start-up trials
 SMALL = ["phases.supervised_epochs=2", "phases.adversarial_epochs=3", "data.simulate.n_sweeps=12",
          "data.simulate.frames_per_sweep=12"]
 
@@ -38,7 +38,7 @@ def study_config(out: Path, trials: int, pruner: str, extra: list[str]):
     from advseg.jobs.schemas import register_schemas
 
     over = ["experiment=quickstart", f"n_trials={trials}", f"paths.output_dir={out}", f"pruner.name={pruner}",
-            "pruner.n_startup_trials=2", f"pruner.n_warmup_steps={WARMUP}", "logger=none", "trainer.enable_progress_bar=false",
+            f"pruner.n_startup_trials={STARTUP}", f"pruner.n_warmup_steps={WARMUP}", "logger=none", "trainer.enable_progress_bar=false",
             *extra]
     register_schemas()  # sim=, needle=, ... are structured configs: composing outside the CLI needs them registered
     return compose_config("tune", over), over
@@ -72,7 +72,6 @@ def main() -> None:
     ap.add_argument("--work", default=str(ROOT / "outputs" / "bench_tune"))
     ap.add_argument("--recount", action="store_true", help="re-summarise finished studies in --work (keeps wall times)")
     args = ap.parse_args()
-    small = SMALL
     work = Path(args.work)
     if args.recount:
         old = json.loads((Path(args.out) / "tune.json").read_text())
@@ -86,12 +85,12 @@ def main() -> None:
                                         optuna.trial.TrialState.FAIL)}}
             res[k] = summarise(work / k, old[k]["pruner"], rep, old[k]["wall_s"])
     else:
-        res = {**provenance("scripts/bench_tune.py"), "trials": args.trials, "setting": "experiment=quickstart " + " ".join(small),
-               "full": run(work / "full", args.trials, "none", small),
-               "pruned": run(work / "pruned", args.trials, "median", small)}
+        res = {**provenance("scripts/bench_tune.py"), "trials": args.trials, "setting": "experiment=quickstart " + " ".join(SMALL),
+               "full": run(work / "full", args.trials, "none", SMALL),
+               "pruned": run(work / "pruned", args.trials, "median", SMALL)}
     res["compute_ratio_pruned_over_full"] = res["pruned"]["wall_s"] / res["full"]["wall_s"]
     lines = ["# Pruned vs full random search", "", f"{res['trials']} trials each, random sampler seed 0 (same proposals), "
-             f"`{res['setting']}`; the median pruner (2 start-up trials, warm-up {WARMUP} epoch) judges the "
+             f"`{res['setting']}`; the median pruner ({STARTUP} start-up trials, warm-up {WARMUP} epoch) judges the "
              f"adversarial phase's epochs. {produced_by(res)}", "",
              "| search | best val IoU | trials complete / pruned / failed | training epochs | wall time (s) |",
              "|---|---|---|---|---|"]
