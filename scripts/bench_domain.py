@@ -9,6 +9,9 @@ Recipes:
   quickstart+real+neg@192  the same at 192 x 192 px
   quickstart+real+rot+neg  the same with each composite's real tissue turned by -40..40 degrees
                  (sim.background.tissue_rotation_deg), so bright layers lie at needle-like angles
+  quickstart+real+neg+faint  +neg with the composites' needle echo 30 dB to 0 dB below the simulated shaft's
+                 (sim.background.needle_gain_db=[-30,0]; the default -10..+4 dB makes every composite needle
+                 brighter than the real bright layers around it, so "the brightest line" sufficed)
   quickstart+real+neg+look  +neg with the look-alike head (loss.lookalike.weight=1): the aponeurosis masks
                  of dltrack_apache (composites on its frames and its mined negatives) as a second target
   sim            pure simulation, the paper's augmentation            } the older, cheaper budget:
@@ -70,6 +73,11 @@ RECIPES = {
     "quickstart+real+rot+neg": ["experiment=quickstart", *REALISTIC, "sim.background.tissue_rotation_deg=[-40,40]",
                                 "data.root=${paths.data_dir}/quickstart-real-rot-seed${data.simulate.seed}",
                                 "loss.terms.dice.reduction=batch"],
+    # + faint needles: composite needles 94 grey levels over the frame's median (their 90th percentile inside the
+    # mask, 128 px) against 52 on the recording's labelled first part, so the real bright layers are brighter
+    "quickstart+real+neg+faint": ["experiment=quickstart", *REALISTIC, "sim.background.needle_gain_db=[-30,0]",
+                                  "data.root=${paths.data_dir}/quickstart-real-faint-seed${data.simulate.seed}",
+                                  "loss.terms.dice.reduction=batch"],
     # + a second head marking the real aponeuroses (lookalikes/): the same frames as +neg (the look-alike masks
     # draw no random numbers), simulated into a folder of its own because the older folders have no lookalikes/
     "quickstart+real+neg+look": ["experiment=quickstart", *REALISTIC,
