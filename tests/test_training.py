@@ -8,8 +8,8 @@ import torch
 from conftest import compose_cfg, tiny_train_overrides
 from hydra import compose, initialize_config_dir
 
-from advseg.training.module import AdvSegModule, NonFiniteLossError
-from advseg.training.run import train
+from advseg.training.module import AdvSegModule, NonFiniteLossError, load_generator_weights
+from advseg.training.run import build_module, train
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -339,3 +339,23 @@ def test_unlabelled_frames_are_refused_by_name(sim_dataset, tmp_path):
     assert len(loaders["labelled"]) == len(loaders["unlabelled"]) == 3  # 10 draws each, batches of 4
     batch = next(iter(loaders["unlabelled"]))
     assert batch["image"].shape == (4, 1, 64, 64) and set(batch) == {"image"}
+
+
+def test_phase_two_with_a_conditional_discriminator_from_an_image_blind_checkpoint(sim_dataset, tmp_path):
+    """The generator's weights are taken; the image-blind D's do not fit (2 input channels), so D starts fresh."""
+    p1 = tmp_path / "p1"
+    train(make_cfg(p1, sim_dataset, "debug=fast", "phases.adversarial_epochs=0"))
+    ckpt = p1 / "checkpoints" / "best_supervised.ckpt"
+    cfg = make_cfg(tmp_path / "p2", sim_dataset, "debug=fast", "phases.supervised_epochs=0",
+                   "discriminator=conditional", f"init_ckpt={ckpt}")
+    module = build_module(cfg, (64, 64))
+    fresh_d = {k: v.clone() for k, v in module.discriminator.state_dict().items()}
+    loaded = load_generator_weights(module, str(ckpt))
+    assert loaded["reinitialised"] == ["discriminator"]
+    saved = torch.load(ckpt, map_location="cpu", weights_only=True)["state_dict"]
+    for k, v in module.generator.state_dict().items():
+        torch.testing.assert_close(v, saved[f"generator.{k}"])
+    for k, v in module.discriminator.state_dict().items():
+        torch.testing.assert_close(v, fresh_d[k])
+    train(cfg)
+    assert _metrics(tmp_path / "p2")["global_step"] == 2

@@ -327,11 +327,19 @@ class AdvSegModule(pl.LightningModule):
 
 
 def load_generator_weights(module: nn.Module, path: str) -> dict[str, Any]:
-    """Initialise from another run's checkpoint (weights only, e.g. phase 2 from phase 1)."""
+    """Initialise from another run's checkpoint (weights only, e.g. phase 2 from phase 1).
+
+    The generator must fit; discriminator weights of another shape (e.g. ``discriminator=conditional``
+    after an image-blind phase 1) are left out and that discriminator starts fresh (``reinitialised``)."""
     ckpt = load_checkpoint(path, "init_ckpt")
-    state = ckpt.get("state_dict", ckpt)
+    state = dict(ckpt.get("state_dict", ckpt))
+    own = module.state_dict()
+    reinit = [k for k, v in state.items() if k.startswith("discriminator.")
+              and (k not in own or tuple(own[k].shape) != tuple(v.shape))]
+    if reinit:
+        state = {k: v for k, v in state.items() if not k.startswith("discriminator.")}
     missing, unexpected = load_state_into(module, state, "init_ckpt", path, strict=False)
     gen_missing = [k for k in missing if k.startswith("generator.")]
     if gen_missing:
         raise ValueError(f"init_ckpt={path}: generator weights missing, e.g. {gen_missing[:3]}")
-    return {"missing": missing, "unexpected": unexpected}
+    return {"missing": missing, "unexpected": unexpected, "reinitialised": sorted({k.split(".")[0] for k in reinit})}

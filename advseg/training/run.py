@@ -262,7 +262,10 @@ def train(cfg: DictConfig, overrides: list[str] | None = None, extra_callbacks: 
     module = build_module(cfg, input_shape)
     module.configure_optimizers()  # a bad optimiser or scheduler is refused here, before the run folder is written
     if cfg.get("init_ckpt"):
-        load_generator_weights(module, cfg.init_ckpt)
+        loaded = load_generator_weights(module, cfg.init_ckpt)
+        if loaded["reinitialised"] and _primary():
+            log.info("init_ckpt=%s: its discriminator's weights do not fit this discriminator, which starts fresh",
+                     cfg.init_ckpt)
     if HardNegativeMining.mined(dm.datasets["train"]):
         extra_callbacks = [*(extra_callbacks or []), HardNegativeMining(out)]
     trainer = build_trainer(cfg, module, out, extra_callbacks)
