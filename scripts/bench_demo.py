@@ -4,8 +4,9 @@ Two parts, each measured in fresh processes:
 
 1. **The whole command**, as users run it: ``scripts/demo.py`` from launch to exit with an empty
    data folder (simulation, training, held-out simulation and evaluation), for the current code
-   and recipe (``after``) and for the code and quickstart recipe of ``--before-ref`` (a git worktree
-   of that commit, ``before``). The held-out IoU of each run is reported beside its time.
+   and recipe (``after``), for the current code with the recipe just before its lighter decoder
+   (``previous``) and for the code and quickstart recipe of ``--before-ref`` (a git worktree of that
+   commit, ``before``). The held-out IoU of each run is reported beside its time.
 2. **A breakdown** of each recipe (``before`` is that recipe's settings on the current code):
    simulation, data loading and augmentation (cProfile's top functions), the training step split
    into generator + Dice, the contextual loss's VGG19 work, phase 2's discriminator work,
@@ -15,8 +16,8 @@ Two parts, each measured in fresh processes:
 ``--isa avx2`` limits torch, oneDNN and MKL to AVX2 kernels (as on a CPU without AVX-512; the clock
 and memory stay this machine's). Every table names the CPU model, its SIMD flags and the threads.
 
-    python scripts/bench_demo.py [--parts whole,breakdown] [--recipes before,after] [--isa native,avx2]
-                                 [--whole before:native,after:native,after:avx2] [--before-ref 2b5f936]
+    python scripts/bench_demo.py [--parts whole,breakdown] [--recipes before,previous,after] [--isa native,avx2]
+                                 [--whole before:native,previous:native,after:native,after:avx2] [--before-ref 2b5f936]
                                  [--steps 6] [--out benchmarks]
 """
 
@@ -42,8 +43,10 @@ sys.path.insert(0, str(ROOT))
 # The quickstart recipe of --before-ref, expressed on the current code (its simulation was one process).
 BEFORE_OVERRIDES = ["channels_last=false", "loss.terms.contextual.downsample=1", "data.simulate.n_sweeps=40",
                     "data.simulate.frames_per_sweep=16", "phases.supervised_epochs=12", "phases.adversarial_epochs=3"]
-RECIPES = {"before": BEFORE_OVERRIDES, "after": []}
-SIM_WORKERS = {"before": 1, "after": None}
+# The quickstart just before its lighter decoder and 12 frames per sweep, on the current code.
+PREVIOUS_OVERRIDES = ["generator.decoder_channels=null", "data.simulate.frames_per_sweep=16"]
+RECIPES = {"before": BEFORE_OVERRIDES, "previous": PREVIOUS_OVERRIDES, "after": []}
+SIM_WORKERS = {"before": 1, "previous": None, "after": None}
 ISA_ENV = {"native": {}, "avx2": {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2",
                                   "MKL_ENABLE_INSTRUCTIONS": "AVX2"}}
 
@@ -70,7 +73,8 @@ def whole_command(recipe: str, isa: str, work: Path, before_ref: str) -> dict:
             subprocess.run(["git", "worktree", "add", "--detach", str(src), before_ref], cwd=ROOT, check=True,
                            capture_output=True)
     out, data = work / f"{recipe}_{isa}_run", work / f"{recipe}_{isa}_data"
-    cmd = [sys.executable, "scripts/demo.py", f"paths.output_dir={out}", f"paths.data_dir={data}"]
+    cmd = [sys.executable, "scripts/demo.py", f"paths.output_dir={out}", f"paths.data_dir={data}",
+           *([] if recipe == "before" else RECIPES[recipe])]  # before: its own code and recipe
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=src, env=env_for(isa, src), capture_output=True, text=True)
     wall = time.perf_counter() - t0
@@ -236,7 +240,9 @@ def report(res: dict, args) -> str:
              "without AVX-512; the clock, caches and memory stay this machine's." +
              (" This CPU's native kernels already are AVX2, so its `avx2` runs were skipped as repeats of `native`."
               if res.get("avx2_skipped") else ""), "",
-             "`before`: the quickstart recipe and code of commit `" + args.before_ref + "`; `after`: this commit's. "
+             "`before`: the quickstart recipe and code of commit `" + args.before_ref + "`; `after`: this commit's; "
+             "`previous`: this commit's code with the quickstart recipe just before its lighter decoder and 12 "
+             "frames per sweep (" + ", ".join(f"`{o}`" for o in PREVIOUS_OVERRIDES) + "). "
              "Before's breakdown runs its settings (" + ", ".join(f"`{o}`" for o in BEFORE_OVERRIDES) +
              ", one simulation process) on the current code.", ""]
     whole = res.get("whole") or []

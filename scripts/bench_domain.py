@@ -1,7 +1,8 @@
 """Domain-shift benchmark: one model per training-data recipe and seed, scored on data it never saw.
 
 Recipes:
-  quickstart     the quickstart experiment as it is (both phases, its own data and epochs)
+  quickstart     the quickstart experiment as measured here (both phases, its own data and epochs; smp's
+                 default decoder and 16 frames per sweep, pinned in QUICKSTART)
   quickstart+real  the same with composites rendered like the real recording (speckle-sized PSF, gaps, 3 blends)
   quickstart+real+neg  the same, a quarter of every epoch real needle-free frames (the training sources'
                  train files, empty masks), drawn by hard-negative mining (data.mix mine: true), and
@@ -51,36 +52,40 @@ sys.path.insert(0, str(ROOT))
 BUDGET = "budget"  # recipes trained at the --epochs/--sweeps/--frames budget, supervised phase only
 REALISTIC = ["sim.background.needle_psf=speckle", "sim.background.shaft_gaps=[0,3]",
              "sim.background.blend=[envelope,max,screen]"]
+# The quickstart as these recipes were measured (U-Net/resnet18 with smp's default decoder, 40 x 16 frames): the
+# quickstart itself moved to a lighter decoder and 12 frames per sweep (benchmarks/demo.md); pinned so that
+# every seed of a row trains the same network on the same frames.
+QUICKSTART = ["experiment=quickstart", "generator.decoder_channels=null", "data.simulate.frames_per_sweep=16"]
 RECIPES = {
-    "quickstart": ["experiment=quickstart"],
+    "quickstart": QUICKSTART,
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
-    "quickstart+real": ["experiment=quickstart", *REALISTIC,
+    "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
     # + a quarter of each epoch mined real needle-free frames (main() adds the data.mix), with Dice pooled
     # over the batch: per-image Dice made an empty mask the cheapest answer (seed 0 at 9d1c39e: validation
     # IoU 0.000 from epoch 3 on, the loss flat at 0.588, the share of frames with a needle)
-    "quickstart+real+neg": ["experiment=quickstart", *REALISTIC,  # the same simulated folder as quickstart+real
+    "quickstart+real+neg": [*QUICKSTART, *REALISTIC,  # the same simulated folder as quickstart+real
                             "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}",
                             "loss.terms.dice.reduction=batch"],
     # the same at 192 px (a 1.3 mm needle is about 1 px at 128 px on the recording); the contextual loss pools
     # by 3 so VGG sees the same 64 x 64 grid (its cost grows with the square of the positions)
-    "quickstart+real+neg@192": ["experiment=quickstart", *REALISTIC,
+    "quickstart+real+neg@192": [*QUICKSTART, *REALISTIC,
                                 "data.root=${paths.data_dir}/quickstart-real-192px-seed${data.simulate.seed}",
                                 "loss.terms.dice.reduction=batch", "data.image_size=[192,192]",
                                 "data.simulate.image_size=[192,192]", "loss.terms.contextual.downsample=3"],
     # + the composites' tissue turned by up to 40 degrees either way: real bright layers at needle-like angles
     # as negatives (the +neg model finds a needle on 0.52 of (f)'s turned frames, on 0.095 of them unturned)
-    "quickstart+real+rot+neg": ["experiment=quickstart", *REALISTIC, "sim.background.tissue_rotation_deg=[-40,40]",
+    "quickstart+real+rot+neg": [*QUICKSTART, *REALISTIC, "sim.background.tissue_rotation_deg=[-40,40]",
                                 "data.root=${paths.data_dir}/quickstart-real-rot-seed${data.simulate.seed}",
                                 "loss.terms.dice.reduction=batch"],
     # + faint needles: composite needles 94 grey levels over the frame's median (their 90th percentile inside the
     # mask, 128 px) against 52 on the recording's labelled first part, so the real bright layers are brighter
-    "quickstart+real+neg+faint": ["experiment=quickstart", *REALISTIC, "sim.background.needle_gain_db=[-30,0]",
+    "quickstart+real+neg+faint": [*QUICKSTART, *REALISTIC, "sim.background.needle_gain_db=[-30,0]",
                                   "data.root=${paths.data_dir}/quickstart-real-faint-seed${data.simulate.seed}",
                                   "loss.terms.dice.reduction=batch"],
     # + a second head marking the real aponeuroses (lookalikes/): the same frames as +neg (the look-alike masks
     # draw no random numbers), simulated into a folder of its own because the older folders have no lookalikes/
-    "quickstart+real+neg+look": ["experiment=quickstart", *REALISTIC,
+    "quickstart+real+neg+look": [*QUICKSTART, *REALISTIC,
                                  "data.root=${paths.data_dir}/quickstart-real-look-seed${data.simulate.seed}",
                                  "loss.terms.dice.reduction=batch", "loss.lookalike.weight=1.0"],
     "sim": ["data.simulate.composite_fraction=0.0", "augment=paper"],
@@ -355,7 +360,7 @@ def main() -> None:
                 extra = [f"generator.init={pt_dir / 'pretrain.ckpt'}"]
             wall = None
             budget = [] if recipe.startswith("quickstart") else [
-                "experiment=quickstart", "loss=dice_cl", f"phases.supervised_epochs={args.epochs}",
+                *QUICKSTART, "loss=dice_cl", f"phases.supervised_epochs={args.epochs}",
                 "phases.adversarial_epochs=0", f"data.simulate.n_sweeps={args.sweeps}",
                 f"data.simulate.frames_per_sweep={args.frames}", f"data.simulate.image_size=[{args.size},{args.size}]",
                 f"data.image_size=[{args.size},{args.size}]"]
@@ -408,9 +413,11 @@ def write_markdown(results: dict, out: Path) -> None:
         f"Produced by `python scripts/bench_domain.py` at commit `{results['commit']}` on "
         f"{describe_hardware(results['hardware'])}; rows kept from an earlier run (`--merge`) name their own commit "
         f"and CPU in the per-seed table. Seeds {results['seeds']} (model, split and data seed); "
-        f"mean +- std over seeds; best checkpoint by validation IoU. `quickstart` is the quickstart experiment as "
-        f"it is; the other recipes are the older budget ({results['epochs']} supervised epochs, no adversarial "
-        f"phase).",
+        f"mean +- std over seeds; best checkpoint by validation IoU. The `quickstart` recipes are the quickstart "
+        "experiment with smp's default decoder and 40 x 16 frames (`QUICKSTART` in the script; the quickstart "
+        "itself now has a lighter decoder and 12 frames per sweep, [demo.md](demo.md)), "
+        f"with their changes; `sim` and `composite*` are the older budget ({results['epochs']} supervised epochs, "
+        "no adversarial phase).",
         "",
         f"Training backgrounds: {', '.join(results['train_sources'])} (their `train` files). Held out entirely: "
         f"**{held}**.",
