@@ -16,7 +16,7 @@ data:
   batch_size: 8
   simulate:
     n_sweeps: 40
-    frames_per_sweep: 16
+    frames_per_sweep: 12   # 480 frames: 48 steps an epoch (benchmarks/demo.md)
     image_size: [128, 128]
     seed: 0
     mode: both
@@ -26,6 +26,11 @@ sim:
     transverse_fraction: 0.3   # composites seen across the needle too: its short line on real tissue
 generator:
   encoder: resnet18
+  # Half of smp's default decoder widths (256..16): on a 2-core AVX2-only EPYC a training step of batch 8 takes
+  # 460 ms instead of 697 and a 128 px frame 22 ms instead of 38. With 12 frames per sweep the whole demo took
+  # 7.2 min instead of 12.8-17.3, held-out IoU 0.344 and 0.323 against 0.349 and 0.357 (training seeds 42
+  # and 1): 0.02 less on average, the issue's tolerance (benchmarks/demo.md)
+  decoder_channels: [128, 64, 32, 16, 8]
 loss:
   terms:
     contextual:
