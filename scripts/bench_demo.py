@@ -41,8 +41,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 # The quickstart recipe of --before-ref, expressed on the current code (its simulation was one process).
-BEFORE_OVERRIDES = ["channels_last=false", "loss.terms.contextual.downsample=1", "data.simulate.n_sweeps=40",
-                    "data.simulate.frames_per_sweep=16", "phases.supervised_epochs=12", "phases.adversarial_epochs=3"]
+BEFORE_OVERRIDES = ["channels_last=false", "loss.terms.contextual.downsample=1", "generator.decoder_channels=null",
+                    "data.simulate.n_sweeps=40", "data.simulate.frames_per_sweep=16", "phases.supervised_epochs=12",
+                    "phases.adversarial_epochs=3"]
 # The quickstart just before its lighter decoder and 12 frames per sweep, on the current code.
 PREVIOUS_OVERRIDES = ["generator.decoder_channels=null", "data.simulate.frames_per_sweep=16"]
 RECIPES = {"before": BEFORE_OVERRIDES, "previous": PREVIOUS_OVERRIDES, "after": []}

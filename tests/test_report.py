@@ -277,3 +277,23 @@ def test_tune_benchmark_composes_its_study_in_a_fresh_process(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     # the pruner judges the adversarial phase after its warm-up: that phase must have an epoch to judge
     assert proc.stdout.split() == ["3", "median", "True", "True"]
+
+
+def test_demo_bench_before_and_previous_recipes_are_the_older_quickstart():
+    """bench_demo's `before` and `previous` rows keep smp's default decoder and 40 x 16 frames on today's
+    quickstart (a `before` breakdown run on the light decoder measured 1018 s where the old recipe takes 2220 s)."""
+    import importlib.util
+
+    from advseg.config import compose_config
+    from advseg.jobs.schemas import register_schemas
+
+    spec = importlib.util.spec_from_file_location("bench_demo", ROOT / "scripts" / "bench_demo.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    register_schemas()
+    after = compose_config("demo", bench.RECIPES["after"])
+    for recipe in ("before", "previous"):
+        cfg = compose_config("demo", bench.RECIPES[recipe])
+        assert cfg.generator.decoder_channels is None and cfg.generator.encoder == after.generator.encoder
+        assert (cfg.data.simulate.n_sweeps, cfg.data.simulate.frames_per_sweep) == (40, 16)
+    assert list(after.generator.decoder_channels) == [128, 64, 32, 16, 8] and after.data.simulate.frames_per_sweep == 12
