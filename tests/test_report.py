@@ -297,3 +297,21 @@ def test_demo_bench_before_and_previous_recipes_are_the_older_quickstart():
         assert cfg.generator.decoder_channels is None and cfg.generator.encoder == after.generator.encoder
         assert (cfg.data.simulate.n_sweeps, cfg.data.simulate.frames_per_sweep) == (40, 16)
     assert list(after.generator.decoder_channels) == [128, 64, 32, 16, 8] and after.data.simulate.frames_per_sweep == 12
+
+
+def test_domain_recipes_keep_the_network_and_frames_they_were_measured_with():
+    """bench_domain pins its quickstart recipes (smp's default decoder, 40 x 16 frames), whatever the quickstart
+    experiment now says, so that a seed added later trains what the row's other seeds trained."""
+    import importlib.util
+
+    from advseg.config import compose_config
+    from advseg.jobs.schemas import register_schemas
+
+    spec = importlib.util.spec_from_file_location("bench_domain", ROOT / "scripts" / "bench_domain.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    register_schemas()
+    for recipe in ("quickstart", "quickstart+real+neg+faint"):
+        cfg = compose_config("train", bench.RECIPES[recipe])
+        assert cfg.generator.decoder_channels is None and cfg.generator.encoder == "resnet18"
+        assert (cfg.data.simulate.n_sweeps, cfg.data.simulate.frames_per_sweep) == (40, 16)
