@@ -39,7 +39,9 @@ BARE = textwrap.dedent('''
     torch.set_num_threads(threads)
     c = torch.load(ckpt, map_location="cpu", weights_only=True)
     g = c["hyper_parameters"]["generator"]
-    net = smp.create_model(g["arch"], encoder_name=g["encoder"], encoder_weights=None, in_channels=1, classes=1)
+    extra = {"decoder_channels": list(g["decoder_channels"])} if g.get("decoder_channels") else {}
+    net = smp.create_model(g["arch"], encoder_name=g["encoder"], encoder_weights=None, in_channels=1, classes=1,
+                           **extra)
     net.load_state_dict({k[10:]: v for k, v in c["state_dict"].items() if k.startswith("generator.")})
     net.eval()
     size = c["hyper_parameters"]["preprocess"]["image_size"]
