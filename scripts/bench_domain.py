@@ -3,6 +3,8 @@
 Recipes:
   quickstart     the quickstart experiment as measured here (both phases, its own data and epochs; smp's
                  default decoder and 16 frames per sweep, pinned in QUICKSTART)
+  quickstart-light  the quickstart of commit 1fe5d87 on: half-width decoder ([128,64,32,16,8]) and 12 frames
+                 per sweep (pinned in LIGHT; benchmarks/demo.md)
   quickstart+real  the same with composites rendered like the real recording (speckle-sized PSF, gaps, 3 blends)
   quickstart+real+neg  the same, a quarter of every epoch real needle-free frames (the training sources'
                  train files, empty masks), drawn by hard-negative mining (data.mix mine: true), and
@@ -56,8 +58,10 @@ REALISTIC = ["sim.background.needle_psf=speckle", "sim.background.shaft_gaps=[0,
 # quickstart itself moved to a lighter decoder and 12 frames per sweep (benchmarks/demo.md); pinned so that
 # every seed of a row trains the same network on the same frames.
 QUICKSTART = ["experiment=quickstart", "generator.decoder_channels=null", "data.simulate.frames_per_sweep=16"]
+LIGHT = ["experiment=quickstart", "generator.decoder_channels=[128,64,32,16,8]", "data.simulate.frames_per_sweep=12"]
 RECIPES = {
     "quickstart": QUICKSTART,
+    "quickstart-light": LIGHT,  # its own data folder: sim.yaml's data.root names the frames per sweep
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],

@@ -315,3 +315,7 @@ def test_domain_recipes_keep_the_network_and_frames_they_were_measured_with():
         cfg = compose_config("train", bench.RECIPES[recipe])
         assert cfg.generator.decoder_channels is None and cfg.generator.encoder == "resnet18"
         assert (cfg.data.simulate.n_sweeps, cfg.data.simulate.frames_per_sweep) == (40, 16)
+    light = compose_config("train", bench.RECIPES["quickstart-light"])
+    assert list(light.generator.decoder_channels) == [128, 64, 32, 16, 8]
+    assert light.data.simulate.frames_per_sweep == 12
+    assert light.data.root != compose_config("train", bench.RECIPES["quickstart"]).data.root  # no shared folder
