@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml constraints.txt
 install: $(STAMP)
 
 # Simulate the quickstart data (when missing), train AdvSeg-Net on it (both phases), evaluate the best
-# model on held-out sweeps (composites on held-out real backgrounds) and print a summary (5-22 min on 2 cores, by CPU: README).
+# model on held-out sweeps (composites on held-out real backgrounds) and print a summary (about 7 min on 2 cores, up to twice that on slower CPUs: README).
 demo: $(STAMP)
 	$(PY) scripts/demo.py paths.output_dir=outputs/quickstart
 
