@@ -280,7 +280,7 @@ def test_tune_benchmark_composes_its_study_in_a_fresh_process(tmp_path):
 
 
 def test_demo_bench_before_and_previous_recipes_are_the_older_quickstart():
-    """bench_demo's `before` and `previous` rows keep smp's default decoder and 40 x 16 frames on today's
+    """bench_demo's `before` and `previous` rows keep smp's default decoder and 40 x 16 frames on the current
     quickstart (a `before` breakdown run on the light decoder measured 1018 s where the old recipe takes 2220 s)."""
     import importlib.util
 
