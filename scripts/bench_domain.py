@@ -418,8 +418,8 @@ def write_markdown(results: dict, out: Path) -> None:
         f"{describe_hardware(results['hardware'])}; rows kept from an earlier run (`--merge`) name their own commit "
         f"and CPU in the per-seed table. Seeds {results['seeds']} (model, split and data seed); "
         f"mean +- std over seeds; best checkpoint by validation IoU. The `quickstart` recipes are the quickstart "
-        "experiment with smp's default decoder and 40 x 16 frames (`QUICKSTART` in the script; the quickstart "
-        "itself now has a lighter decoder and 12 frames per sweep, [demo.md](demo.md)), "
+        "experiment with smp's default decoder and 40 x 16 frames (`QUICKSTART` in the script), except "
+        "`quickstart-light`, the quickstart as it now is (`LIGHT`: half-width decoder, 40 x 12 frames, [demo.md](demo.md)), "
         f"with their changes; `sim` and `composite*` are the older budget ({results['epochs']} supervised epochs, "
         "no adversarial phase).",
         "",
