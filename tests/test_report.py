@@ -319,3 +319,25 @@ def test_domain_recipes_keep_the_network_and_frames_they_were_measured_with():
     assert list(light.generator.decoder_channels) == [128, 64, 32, 16, 8]
     assert light.data.simulate.frames_per_sweep == 12
     assert light.data.root != compose_config("train", bench.RECIPES["quickstart"]).data.root  # no shared folder
+
+
+def test_predict_bench_bare_script_loads_a_checkpoint_with_its_own_decoder_widths(learned_run, tmp_path):
+    """bench_predict's bare OpenCV + PyTorch script rebuilds the checkpoint's network, decoder widths included
+    (the tiny model's [64,32,16,16,8]; built with smp's default widths it could not load the quickstart model)."""
+    import importlib.util
+    import subprocess
+    import sys
+
+    spec = importlib.util.spec_from_file_location("bench_predict", ROOT / "scripts" / "bench_predict.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    run_dir, _ = learned_run
+    video = tmp_path / "rec.mp4"
+    bench.make_video(video, 3, (96, 112))
+    (tmp_path / "bare.py").write_text(bench.BARE)
+    proc = subprocess.run([sys.executable, str(tmp_path / "bare.py"), str(run_dir / "checkpoints" / "last.ckpt"),
+                           str(video), str(tmp_path), "1"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-1500:]
+    assert proc.stdout.split()[-1] == "3"  # FRAMES_S <seconds> N <frames>
+    with (tmp_path / "bare.csv").open() as f:
+        assert [int(r[0]) for r in csv.reader(f)] == [0, 1, 2]
