@@ -56,8 +56,8 @@ def report(res: dict) -> str:
     from advseg.provenance import describe_hardware
     from advseg.report.benchmark import md_table
 
-    rows = [[f"`{r['ckpt']}`", r["set"], r["frames"], f"{r['pixel_auc']:.3f}", f"{r['mean_on']:.4f}",
-             f"{r['mean_off']:.4f}", f"{r['median_best_on']:.4f}", f"{r['median_share_above']:.4f}"]
+    rows = [[f"`{r['ckpt']}`", r["set"], r["frames"], f"{r['pixel_auc']:.3f}", f"{r['mean_on']:.2g}",
+             f"{r['mean_off']:.2g}", f"{r['median_best_on']:.2g}", f"{r['median_share_above']:.3f}"]
             for r in res["rows"]]
     return "\n".join([
         "# Where the needle ranks: threshold-free scores on the reference needle",

@@ -341,3 +341,41 @@ def test_predict_bench_bare_script_loads_a_checkpoint_with_its_own_decoder_width
     assert proc.stdout.split()[-1] == "3"  # FRAMES_S <seconds> N <frames>
     with (tmp_path / "bare.csv").open() as f:
         assert [int(r[0]) for r in csv.reader(f)] == [0, 1, 2]
+
+
+def test_rank_scores_put_a_learned_needle_above_the_background_and_the_complement_below(learned_run, tmp_path):
+    """bench_rank's pixel AUC: high on the needles a model learned, one minus that with the reference swapped for
+    its complement (the background as "needle", the real recording's pattern), and a missing checkpoint is
+    refused with exit 2."""
+    import importlib.util
+    import shutil
+    import subprocess
+    import sys
+
+    import cv2
+
+    from advseg.data.format import read_png
+    from advseg.inference import Segmenter
+
+    spec = importlib.util.spec_from_file_location("bench_rank", ROOT / "scripts" / "bench_rank.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    run_dir, ds = learned_run
+    seg = Segmenter.from_checkpoint(run_dir / "checkpoints" / "best.ckpt")
+    learned = bench.rank_scores(seg, Path(ds), 1, np.random.default_rng(0))
+    assert learned["frames"] >= 6 and learned["pixel_auc"] > 0.9 and learned["mean_on"] > 10 * learned["mean_off"]
+
+    swapped = tmp_path / "swapped"
+    shutil.copytree(ds, swapped)
+    for p in (swapped / "masks").iterdir():
+        m = read_png(p) > 0
+        cv2.imwrite(str(p), (~m if m.any() else m).astype(np.uint8) * 255)  # needle-free frames stay needle-free
+    off = bench.rank_scores(seg, swapped, 1, np.random.default_rng(0))
+    assert off["pixel_auc"] < 0.1 and abs(off["pixel_auc"] - (1 - learned["pixel_auc"])) < 0.05
+    assert off["median_share_above"] > 0
+
+    out = tmp_path / "bench"
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_rank.py"), "--ckpts", str(tmp_path / "no.ckpt"),
+                           "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "no.ckpt" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not out.exists()
