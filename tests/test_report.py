@@ -15,6 +15,16 @@ ROOT = Path(__file__).resolve().parents[1]
 METRICS = ("recall", "precision", "iou", "continuity", "tip_error_mm", "angle_error_deg", "center_error_mm", "time_ms")
 
 
+def bench_script(name: str):
+    """``scripts/<name>.py`` imported as a module (the benchmark scripts are not part of the package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def fake_run(root: Path, folder: str, name: str, seed: int, values: dict, per_image: list[float], missed: int = 0,
              phase: str = "supervised", commit: str = "abc123", frame_std: float = 0.0):
     run = root / folder
@@ -103,13 +113,9 @@ def test_write_report_files_and_errors(runs, tmp_path):
 def test_domain_benchmark_renders_every_set_and_keeps_its_commentary(tmp_path):
     """benchmarks/domain.md: (a)-(d) per recipe as mean +- std over seeds, per-seed rows, the CPU and config
     hash named, and the hand-written commentary kept when the script writes the file again."""
-    import importlib.util
-
     from advseg.report.benchmark import COMMENTARY
 
-    spec = importlib.util.spec_from_file_location("bench_domain", ROOT / "scripts" / "bench_domain.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = bench_script("bench_domain")
 
     def row(seed, d_iou, axis):
         sets = {k: {m: 0.5 for m in bench.METRICS} | {"false_needle_share": 0.25, "n_frames": 10}
@@ -138,14 +144,10 @@ def test_domain_benchmark_renders_every_set_and_keeps_its_commentary(tmp_path):
 def test_fewshot_benchmark_splits_by_time_and_labels_the_reference_axis(tmp_path):
     """scripts/bench_fewshot.py: thirds in recording order, k labels spread over the first, each label the
     reference mask's fitted ends; the md names the frame ranges and gives mean +- std per k."""
-    import importlib.util
-
     import cv2
     import numpy as np
 
-    spec = importlib.util.spec_from_file_location("bench_fewshot", ROOT / "scripts" / "bench_fewshot.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = bench_script("bench_fewshot")
     ids = [f"f{i:03d}" for i in range(30)]
     first, gap, last = bench.parts(ids)
     assert (first[-1], gap[0], gap[-1], last[0]) == ("f009", "f010", "f019", "f020")
@@ -168,13 +170,10 @@ def test_fewshot_benchmark_splits_by_time_and_labels_the_reference_axis(tmp_path
 def test_recipe_overrides_merge_the_recipes_mix_with_more_entries(tmp_path):
     """bench_domain's recipes: a +neg recipe keeps its mined negatives beside the few-shot frames, @192 trains at
     192 px with the contextual loss pooled to the 128 px recipe's grid, and the quickstart has no mix at all."""
-    import importlib.util
     import sys
 
     sys.path.insert(0, str(ROOT / "scripts"))
-    spec = importlib.util.spec_from_file_location("bench_domain", ROOT / "scripts" / "bench_domain.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = bench_script("bench_domain")
     ov = bench.recipe_overrides("quickstart+real+neg@192", 1, tmp_path, ["timtrack_cc0"], ("{root:/k,share:0.5}",))
     negatives = tmp_path / "train_negatives"
     assert f"data.mix=[{{root:{negatives},share:0.25,mine:true}},{{root:/k,share:0.5}}]" in ov
@@ -249,11 +248,7 @@ def test_a_benchmark_rerun_is_not_dirty_from_the_results_it_rewrote(tmp_path):
 
 def test_demo_benchmark_skips_avx2_runs_only_where_native_kernels_are_avx2():
     """scripts/bench_demo.py: on an AVX2-only CPU the `avx2` runs would repeat `native`; elsewhere they are kept."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("bench_demo", ROOT / "scripts" / "bench_demo.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = bench_script("bench_demo")
     wholes = ["before:native", "after:native", "after:avx2"]
     assert bench.without_redundant_avx2(wholes, "AVX2") == (["before:native", "after:native"], True)
     assert bench.without_redundant_avx2(wholes, "AVX512") == (wholes, False)
@@ -282,14 +277,10 @@ def test_tune_benchmark_composes_its_study_in_a_fresh_process(tmp_path):
 def test_demo_bench_before_and_previous_recipes_are_the_older_quickstart():
     """bench_demo's `before` and `previous` rows keep smp's default decoder and 40 x 16 frames on the current
     quickstart (a `before` breakdown run on the light decoder measured 1018 s where the old recipe takes 2220 s)."""
-    import importlib.util
-
     from advseg.config import compose_config
     from advseg.jobs.schemas import register_schemas
 
-    spec = importlib.util.spec_from_file_location("bench_demo", ROOT / "scripts" / "bench_demo.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = bench_script("bench_demo")
     register_schemas()
     after = compose_config("demo", bench.RECIPES["after"])
     for recipe in ("before", "previous"):
@@ -302,14 +293,10 @@ def test_demo_bench_before_and_previous_recipes_are_the_older_quickstart():
 def test_domain_recipes_keep_the_network_and_frames_they_were_measured_with():
     """bench_domain pins its quickstart recipes (smp's default decoder, 40 x 16 frames), whatever the quickstart
     experiment now says, so that a seed added later trains what the row's other seeds trained."""
-    import importlib.util
-
     from advseg.config import compose_config
     from advseg.jobs.schemas import register_schemas
 
-    spec = importlib.util.spec_from_file_location("bench_domain", ROOT / "scripts" / "bench_domain.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = bench_script("bench_domain")
     register_schemas()
     for recipe in ("quickstart", "quickstart+real+neg+faint"):
         cfg = compose_config("train", bench.RECIPES[recipe])
@@ -324,13 +311,10 @@ def test_domain_recipes_keep_the_network_and_frames_they_were_measured_with():
 def test_predict_bench_bare_script_loads_a_checkpoint_with_its_own_decoder_widths(learned_run, tmp_path):
     """bench_predict's bare OpenCV + PyTorch script rebuilds the checkpoint's network, decoder widths included
     (the tiny model's [64,32,16,16,8]; built with smp's default widths it could not load the quickstart model)."""
-    import importlib.util
     import subprocess
     import sys
 
-    spec = importlib.util.spec_from_file_location("bench_predict", ROOT / "scripts" / "bench_predict.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = bench_script("bench_predict")
     run_dir, _ = learned_run
     video = tmp_path / "rec.mp4"
     bench.make_video(video, 3, (96, 112))
@@ -347,7 +331,6 @@ def test_rank_scores_put_a_learned_needle_above_the_background_and_the_complemen
     """bench_rank's pixel AUC: high on the needles a model learned, one minus that with the reference swapped for
     its complement (the background as "needle", the real recording's pattern), and a missing checkpoint is
     refused with exit 2."""
-    import importlib.util
     import shutil
     import subprocess
     import sys
@@ -357,9 +340,7 @@ def test_rank_scores_put_a_learned_needle_above_the_background_and_the_complemen
     from advseg.data.format import read_png
     from advseg.inference import Segmenter
 
-    spec = importlib.util.spec_from_file_location("bench_rank", ROOT / "scripts" / "bench_rank.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = bench_script("bench_rank")
     run_dir, ds = learned_run
     seg = Segmenter.from_checkpoint(run_dir / "checkpoints" / "best.ckpt")
     learned = bench.rank_scores(seg, Path(ds), 1, np.random.default_rng(0))
