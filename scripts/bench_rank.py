@@ -81,6 +81,10 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=4)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
     args = ap.parse_args()
+    bad = [s for s in args.sets if "=" not in s or not s.split("=", 1)[0]]
+    if bad:
+        print(f"bench_rank: --sets {bad[0]!r}: give NAME=DATASET_DIR", file=sys.stderr)
+        raise SystemExit(2)
     sets = dict(s.split("=", 1) for s in args.sets)
     for path in [*args.ckpts, *map(Path, sets.values())]:
         if not path.exists():

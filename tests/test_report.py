@@ -360,3 +360,7 @@ def test_rank_scores_put_a_learned_needle_above_the_background_and_the_complemen
                            "--out", str(out)], capture_output=True, text=True)
     assert proc.returncode == 2 and "no.ckpt" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not out.exists()
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_rank.py"), "--ckpts", str(tmp_path / "no.ckpt"),
+                           "--sets", "d_real_needle", "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "'d_real_needle'" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not out.exists()
