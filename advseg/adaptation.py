@@ -8,21 +8,24 @@ else: the weights, the affine parameters of the normalisation and the decision r
 
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
-import torch
-from torch import nn
+
+if TYPE_CHECKING:  # torch loads on first use: a deployed export's command never needs it
+    import torch
+    from torch import nn
 
 ADAPT_MODES = ("none", "bn")
-BN_TYPES = (nn.BatchNorm1d, nn.BatchNorm2d, nn.BatchNorm3d, nn.SyncBatchNorm)
 
 
 def batchnorm_layers(module: nn.Module) -> list[nn.modules.batchnorm._BatchNorm]:
-    return [m for m in module.modules() if isinstance(m, BN_TYPES) and m.track_running_stats]
+    from torch import nn
+
+    bn_types = (nn.BatchNorm1d, nn.BatchNorm2d, nn.BatchNorm3d, nn.SyncBatchNorm)
+    return [m for m in module.modules() if isinstance(m, bn_types) and m.track_running_stats]
 
 
-@torch.no_grad()
 def reestimate_batchnorm(module: nn.Module, batches: Iterable[torch.Tensor]) -> int:
     """Replace every batch-norm layer's running mean and variance by those of ``batches``.
 
@@ -39,11 +42,14 @@ def reestimate_batchnorm(module: nn.Module, batches: Iterable[torch.Tensor]) -> 
         m.reset_running_stats()
         m.momentum = None  # cumulative average over the batches
         m.train()
+    import torch
+
     seen = 0
     try:
-        for x in batches:
-            module(x)
-            seen += int(x.shape[0])
+        with torch.no_grad():
+            for x in batches:
+                module(x)
+                seen += int(x.shape[0])
     finally:
         for m, mom in zip(layers, saved):
             m.momentum = mom

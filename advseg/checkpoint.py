@@ -10,9 +10,10 @@ from __future__ import annotations
 import pickle
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import torch
+if TYPE_CHECKING:  # torch loads when a checkpoint does: CheckpointError alone must not pull it in
+    import torch
 
 
 class CheckpointError(ValueError):
@@ -28,6 +29,8 @@ def load_checkpoint(path: str | Path, key: str = "ckpt_path") -> dict[str, Any]:
         raise CheckpointError(f"{key}={p}: checkpoint not found")
     if p.stat().st_size == 0:
         raise CheckpointError(f"{key}={p}: empty file, not a checkpoint")
+    import torch
+
     try:
         with warnings.catch_warnings():  # e.g. "Detected pickle protocol 4": the refusal below says it all
             warnings.simplefilter("ignore")

@@ -1,4 +1,8 @@
-"""Frame-by-frame inference: a trained generator with its run's pre-processing, at native resolution."""
+"""Frame-by-frame inference: a trained generator with its run's pre-processing, at native resolution.
+
+An export (ONNX Runtime, OpenVINO) runs without importing PyTorch: torch, smp and the generator code
+load only for a checkpoint or a TorchScript export (about 2 s of a deployed command's start-up).
+"""
 
 from __future__ import annotations
 
@@ -7,18 +11,18 @@ import numbers
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
-import torch
-import torch.nn as nn
 
-from .adaptation import ADAPT_MODES, reestimate_batchnorm
+from .adaptation import ADAPT_MODES
 from .checkpoint import CheckpointError, load_state_into, load_training_checkpoint
 from .data.crop import CROP_MODES, CropBox, find_imaging_region
-from .data.normalise import normalise
 from .data.letterbox import Letterbox, LetterboxParams
-from .models import build_generator
+from .data.normalise import normalise_resized
+
+if TYPE_CHECKING:
+    import torch.nn as nn
 
 
 @dataclass
@@ -78,6 +82,8 @@ class ExportedNetwork:
                 self._compiled = core.compile_model(model, "CPU",
                                                     {"INFERENCE_PRECISION_HINT": "f16" if low_precision else "f32"})
             elif fmt == "torchscript":
+                import torch
+
                 self._module = torch.jit.load(str(path), map_location="cpu").eval()
                 self.input_shape = None
             else:
@@ -94,6 +100,8 @@ class ExportedNetwork:
             return self._sess.run(None, {"image": x})[0]
         if self.format == "openvino":
             return np.asarray(self._compiled(x)[0])
+        import torch
+
         with torch.inference_mode():
             return self._module(torch.from_numpy(x)).numpy()
 
@@ -182,12 +190,16 @@ class Segmenter:
             raise ValueError("Segmenter needs exactly one of a generator and an exported network")
         if isinstance(threshold, bool) or not isinstance(threshold, numbers.Real) or not 0.0 <= float(threshold) <= 1.0:
             raise ValueError(f"threshold={threshold!r}: must be a probability, 0 to 1")
-        # NHWC: oneDNN's faster convolution kernels on CPU (about 15 % per frame at 128 x 128).
-        self.generator = generator.to(device, memory_format=torch.channels_last).eval() if generator is not None else None
+        self.generator = None
+        if generator is not None:
+            import torch
+
+            # NHWC: oneDNN's faster convolution kernels on CPU (about 15 % per frame at 128 x 128).
+            self.generator = generator.to(device, memory_format=torch.channels_last).eval()
         self.network = network
         self.letterbox, self.normalisation, self.threshold = letterbox, normalisation, float(threshold)
         self.crop, self.tta = crop, tta
-        self.device = torch.device(device)
+        self.device = str(device)
         self.phase = phase  # the training phase that wrote the weights (supervised | adversarial), when recorded
         self.adapted_frames = 0  # frames the batch-norm statistics were re-estimated on (adapt=bn)
 
@@ -195,6 +207,8 @@ class Segmenter:
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
                         crop: str | None = None, tta: str = "none") -> Segmenter:
         """Rebuild the generator and its pre-processing from an AdvSeg training checkpoint (``crop``: the run's by default)."""
+        from .models import build_generator
+
         ckpt = load_training_checkpoint(path)
         hp = ckpt["hyper_parameters"]
         gen_cfg = dict(hp["generator"], encoder_weights=None, init=None)  # the checkpoint holds the weights
@@ -266,11 +280,16 @@ class Segmenter:
         if self.generator is None:
             raise ValueError("adapt=bn needs a training checkpoint (ckpt_path=...): an export's normalisation is "
                              "fixed in its graph")
-        groups: dict[tuple[int, ...], list[torch.Tensor]] = {}
+        import torch
+
+        from .adaptation import reestimate_batchnorm
+
+        groups: dict[tuple[int, ...], list[np.ndarray]] = {}
         for image in frames:
-            xt, _ = self.prepare(self.field(image).crop(image))
-            groups.setdefault(tuple(xt.shape), []).append(xt)
-        batches = (torch.cat(g).contiguous(memory_format=torch.channels_last) for g in groups.values())
+            x, _ = self.prepare(self.field(image).crop(image))
+            groups.setdefault(x.shape, []).append(x)
+        batches = (torch.from_numpy(np.concatenate(g)).to(self.device).contiguous(memory_format=torch.channels_last)
+                   for g in groups.values())
         self.adapted_frames = reestimate_batchnorm(self.generator, batches)
         return self.adapted_frames
 
@@ -278,34 +297,33 @@ class Segmenter:
         """The part of a native frame the network sees: the imaging field (``crop="auto"``) or all of it."""
         return find_imaging_region(image) if self.crop == "auto" else CropBox.whole(image.shape)
 
-    def _sync(self) -> None:
-        if self.device.type == "cuda":
-            torch.cuda.synchronize()
+    def prepare(self, image: np.ndarray) -> tuple[np.ndarray, LetterboxParams]:
+        """The network input for one native frame (normalise, resize, pad: 1 x 1 x H x W float32) and the letterbox used."""
+        p = self.letterbox.params(image.shape[:2])
+        x = normalise_resized(image, self.normalisation, lambda a: self.letterbox.resize(a, p))
+        x = self.letterbox.pad(x, p)
+        return np.ascontiguousarray(x, dtype=np.float32)[None, None], p
 
-    def prepare(self, image: np.ndarray) -> tuple[torch.Tensor, LetterboxParams]:
-        """The network input for one native frame (normalise, resize, pad) and the letterbox used."""
-        x = normalise(image, self.normalisation)
-        p = self.letterbox.params(x.shape)
-        x = self.letterbox.pad(self.letterbox.resize(x, p), p)
-        return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))[None, None].to(self.device), p
+    def _generator_probs(self, x: np.ndarray) -> list[np.ndarray]:
+        import torch
 
-    @torch.inference_mode()
+        with torch.inference_mode():
+            xt = torch.from_numpy(x).to(self.device)
+            batch = torch.cat([xt, xt.flip(-1)]) if self.tta == "flip" else xt
+            logits = self.generator(batch.contiguous(memory_format=torch.channels_last))
+            return list(torch.sigmoid(logits)[:, 0].float().cpu().numpy())  # .cpu() waits for a GPU
+
     def predict(self, image: np.ndarray) -> Prediction:
         """Segment one native grayscale frame (uint8 or uint16)."""
         t0 = time.perf_counter()
         box = self.field(image)
-        xt, p = self.prepare(box.crop(image))
-        self._sync()
+        x, p = self.prepare(box.crop(image))
         t1 = time.perf_counter()
         if self.network is not None:  # an export takes one frame at a time (its batch size is fixed)
-            x = xt.cpu().numpy()
             views = [x, x[..., ::-1].copy()] if self.tta == "flip" else [x]
             probs = [1.0 / (1.0 + np.exp(-self.network(v)[0, 0].astype(np.float32))) for v in views]
         else:
-            batch = torch.cat([xt, xt.flip(-1)]) if self.tta == "flip" else xt
-            logits = self.generator(batch.contiguous(memory_format=torch.channels_last))
-            self._sync()
-            probs = list(torch.sigmoid(logits)[:, 0].float().cpu().numpy())
+            probs = self._generator_probs(x)
         prob = probs[0] if len(probs) == 1 else 0.5 * (probs[0] + probs[1][:, ::-1])
         t2 = time.perf_counter()
         prob = box.uncrop(self.letterbox.to_native(prob, p, nearest=False).astype(np.float32))

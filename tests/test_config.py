@@ -57,6 +57,26 @@ def test_structured_configs_type_check_overrides():
     assert cfg.noise.tracking_mm == 0.5 and cfg.search.step_mm == 1.0 and cfg.noise.calibration_mm == 0.2
 
 
+def test_registering_the_schemas_loads_only_the_config_modules():
+    """Every verb registers the structured configs first: that loads their dataclasses, not the renderer,
+    the trials or scipy (0.4 s of start-up), and the packages still export their names on first use."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom advseg.jobs.schemas import register_schemas\nregister_schemas()\n"
+            "print([m for m in ('advseg.robot.trial', 'advseg.sim.render', 'advseg.robot.frames', 'scipy.spatial') "
+            "if m in sys.modules])\n"
+            "import advseg.sim as sim, advseg.robot as robot\n"
+            "from advseg.robot.trial import NoiseConfig\n"
+            "print(sim.Renderer.__module__, robot.eq6.__module__, 'Renderer' in dir(sim), NoiseConfig.__module__)\n"
+            "try:\n    sim.no_such_name\nexcept AttributeError as e:\n    print('AttributeError', e)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    lines = proc.stdout.splitlines()
+    assert lines[0] == "[]"
+    assert lines[1] == "advseg.sim.render advseg.robot.reposition True advseg.robot.config"
+    assert lines[2] == "AttributeError module 'advseg.sim' has no attribute 'no_such_name'"
+
+
 def test_adamw_onecycle_and_csv_logger_train(sim_dataset, tmp_path):
     out = tmp_path / "run"
     cfg = compose_cfg("train", tiny_train_overrides(out, sim_dataset) + [

@@ -269,3 +269,25 @@ def test_an_export_whose_image_size_does_not_fit_its_network_is_refused(exports,
     mj = _copy_export(paths["onnx"].parent, tmp_path / "exp", image_size=size)
     with pytest.raises(CheckpointError, match="image_size"):
         Segmenter.from_model(mj)
+
+
+def test_predict_with_an_export_loads_no_torch(exports, sim_dataset, tmp_path):
+    """predict.py with an ONNX Runtime or OpenVINO export runs the whole command (schemas, compose, model,
+    frames, monitor plot) without importing torch, smp or Lightning: about 2 s less start-up on 2 cores
+    (benchmarks/predict.md). The masks are the checkpoint's, as the agreement tests check."""
+    _, paths = exports
+    heavy = ("torch", "segmentation_models_pytorch", "timm", "torchvision", "lightning", "albumentations",
+             "matplotlib.pyplot", "scipy.spatial")
+    for fmt in ("onnx", "openvino"):
+        out = tmp_path / fmt
+        code = ("import runpy, sys\n"
+                f"sys.argv = ['predict.py', 'model={paths[fmt]}', 'src={sim_dataset / 'images'}', 'format=folder',"
+                f" 'pixel_spacing_mm=[0.1,0.1]', 'paths.output_dir={out}']\n"
+                "runpy.run_path('scripts/predict.py', run_name='__main__')\n"
+                f"print('LOADED', [m for m in {heavy!r} if m in sys.modules])\n")
+        proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, env=ENV,
+                              check=False)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert "LOADED []" in proc.stdout, proc.stdout[-500:]
+        rows = list(csv.DictReader((out / "needle.csv").open()))
+        assert len(rows) == len(list((sim_dataset / "images").glob("*.png"))) and (out / "length.png").stat().st_size > 0

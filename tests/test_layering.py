@@ -11,7 +11,7 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "advseg"
 # Lowest first. A module may import its own package and any lower layer, never a higher one.
 LAYERS = [
-    {"config", "provenance", "transforms", "geometry", "stats", "jsonio", "folders", "checkpoint", "streaming"},
+    {"config", "provenance", "transforms", "geometry", "stats", "jsonio", "folders", "checkpoint", "streaming", "lazy"},
     {"data", "metrics", "models", "losses", "report", "adaptation"},
     {"sim", "needle"},
     {"inference", "training", "robot"},

@@ -11,6 +11,7 @@ from advseg.data.augment import build_augmentation
 from advseg.data.datamodule import NeedleDataModule
 from advseg.data.format import DatasetError
 from advseg.data.letterbox import Letterbox
+from advseg.data.normalise import normalise, normalise_resized
 from advseg.data.splits import load_splits, make_splits, save_splits, sweep_of
 from advseg.metrics.pixel import mask_iou
 
@@ -269,3 +270,24 @@ def test_evaluation_only_folders_are_never_trained_on(sim_dataset, tmp_path):
     dm = NeedleDataModule(sim_dataset, test_root=ref, image_size=(64, 64))
     dm.setup("test")
     assert len(dm.datasets["test"]) == len(list((ref / "images").iterdir()))
+
+
+@pytest.mark.parametrize("dtype,mode", [(np.uint8, "minmax"), (np.uint16, "minmax"), (np.uint8, "unit"),
+                                        (np.uint16, "unit"), (np.uint8, "zscore")])
+@pytest.mark.parametrize("native", [(860, 1080), (131, 97), (128, 128)])
+def test_normalising_after_the_resize_equals_normalising_before_it(dtype, mode, native):
+    """Inference normalises the small frame (the extremes from the native one): the network input equals
+    resize(normalise(frame)) to float rounding, for every mode, depth and size (also no resize at all)."""
+    rng = np.random.default_rng(7)
+    top = 4000 if dtype == np.uint16 else 230
+    img = rng.integers(17, top, size=native).astype(dtype)
+    img[native[0] // 2, 3] = top + 9  # one bright pixel: minmax's maximum, averaged away by the resize
+    lb = Letterbox((128, 128), 32)
+    p = lb.params(native)
+    ref = lb.resize(normalise(img, mode), p)
+    got = normalise_resized(img, mode, lambda a: lb.resize(a, p))
+    assert got.dtype == np.float32 and got.shape == ref.shape
+    np.testing.assert_allclose(got, ref, atol=2e-6, rtol=0)
+    flat = np.full(native, 40, dtype)  # one grey level: minmax gives zeros, not a division by zero
+    np.testing.assert_allclose(normalise_resized(flat, mode, lambda a: lb.resize(a, p)),
+                               lb.resize(normalise(flat, mode), p), atol=2e-6, rtol=0)

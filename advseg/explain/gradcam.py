@@ -56,7 +56,8 @@ def gradcam_frame(seg: Segmenter, image: np.ndarray, gt: np.ndarray | None, laye
     """Grad-CAM of one native frame for the segmenter's predicted needle."""
     model = seg.generator
     layer = get_layer(model, layer_name or default_target_layer(model))
-    xt, p = seg.prepare(image)
+    x, p = seg.prepare(image)
+    xt = torch.from_numpy(x).to(seg.device)
     with torch.no_grad():
         prob_net = torch.sigmoid(model(xt))[0, 0].cpu().numpy()
     pred_net = (prob_net > seg.threshold).astype(np.float32)

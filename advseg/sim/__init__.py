@@ -1,20 +1,14 @@
 """Built-in B-mode ultrasound needle simulator (3-D scene, any probe pose)."""
 
-from ..transforms import ImageGrid, misaligned_pose
-from .backgrounds import Background, load_backgrounds
-from .composite import composite_frame
-from .config import BackgroundConfig, SimConfig
-from .render import Frame, Renderer, beam_width, elevation_weight
-from .scene import Scene, SceneNeedle, sample_scene
-from .sweeps import (
-    plan_insertion,
-    plan_transverse,
-    render_sweep,
-    simulate_dataset,
-    simulate_spec,
-)
+from ..lazy import lazy_exports
 
-__all__ = [
-    "Background", "BackgroundConfig", "composite_frame", "load_backgrounds", "SimConfig", "Frame", "ImageGrid", "Renderer", "beam_width", "elevation_weight", "SceneNeedle", "Scene",
-    "sample_scene", "misaligned_pose", "plan_insertion", "plan_transverse", "render_sweep", "simulate_dataset", "simulate_spec",
-]
+_EXPORTS = {
+    "ImageGrid": "..transforms", "misaligned_pose": "..transforms", "Background": ".backgrounds",
+    "load_backgrounds": ".backgrounds", "composite_frame": ".composite", "BackgroundConfig": ".config",
+    "SimConfig": ".config", "Frame": ".render", "Renderer": ".render", "beam_width": ".render",
+    "elevation_weight": ".render", "Scene": ".scene", "SceneNeedle": ".scene", "sample_scene": ".scene",
+    "plan_insertion": ".sweeps", "plan_transverse": ".sweeps", "render_sweep": ".sweeps",
+    "simulate_dataset": ".sweeps", "simulate_spec": ".sweeps",
+}
+__all__ = list(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
