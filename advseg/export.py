@@ -86,7 +86,7 @@ def calibration_inputs(segmenter, shape: tuple[int, int], n: int = 32, seed: int
     backgrounds = load_backgrounds(cfg.background)
     frames += [composite_frame(backgrounds[int(i)], cfg, rng, shape).image
                for i in rng.choice(len(backgrounds), n // 2, replace=len(backgrounds) < n // 2)]
-    return [segmenter.prepare(f)[0].cpu().numpy() for f in frames]
+    return [segmenter.prepare(f)[0] for f in frames]
 
 
 def quantize_int8(onnx_path: Path, inputs: list[np.ndarray]) -> None:

@@ -16,6 +16,7 @@ time. Target: >= 30 frames/s end to end.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import subprocess
@@ -125,8 +126,15 @@ EXPORTS = {"onnx": ["format=onnx"], "onnx-int8": ["format=onnx", "int8=true"], "
            "openvino-fp16": ["format=openvino", "fp16=true"]}
 
 
+def export_folder(ckpt: Path, backend: str, work: Path) -> Path:
+    """Where ``backend``'s export of ``ckpt`` is kept: named by the checkpoint's content, so an export of another
+    (or a retrained) checkpoint is never reused for it (a folder per backend alone timed a stale model)."""
+    digest = hashlib.sha256(Path(ckpt).read_bytes()).hexdigest()[:12]
+    return work / f"export_{backend}_{digest}"
+
+
 def export(ckpt: Path, backend: str, work: Path, env: dict) -> Path:
-    out = work / f"export_{backend}"
+    out = export_folder(ckpt, backend, work)
     if not (out / "model.json").is_file():
         timed([sys.executable, "scripts/export.py", f"ckpt_path={ckpt}", *EXPORTS[backend], f"paths.output_dir={out}"],
               env)

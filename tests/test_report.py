@@ -327,6 +327,20 @@ def test_predict_bench_bare_script_loads_a_checkpoint_with_its_own_decoder_width
         assert [int(r[0]) for r in csv.reader(f)] == [0, 1, 2]
 
 
+def test_predict_bench_keeps_one_export_per_checkpoint(tmp_path):
+    """bench_predict reuses an export only for the checkpoint it was made from: another file, or the same path
+    retrained, gets its own folder (a folder per backend alone once timed and compared a stale model)."""
+    bench = bench_script("bench_predict")
+    a, b = tmp_path / "a.ckpt", tmp_path / "b.ckpt"
+    a.write_bytes(b"weights one")
+    b.write_bytes(b"weights two")
+    fa = bench.export_folder(a, "openvino", tmp_path)
+    assert fa == bench.export_folder(a, "openvino", tmp_path) != bench.export_folder(b, "openvino", tmp_path)
+    assert fa != bench.export_folder(a, "onnx", tmp_path)
+    a.write_bytes(b"weights one, retrained")
+    assert bench.export_folder(a, "openvino", tmp_path) != fa
+
+
 def test_rank_scores_put_a_learned_needle_above_the_background_and_the_complement_below(learned_run, tmp_path):
     """bench_rank's pixel AUC: high on the needles a model learned, one minus that with the reference swapped for
     its complement (the background as "needle", the real recording's pattern), and a missing checkpoint is
