@@ -57,8 +57,11 @@ REALISTIC = ["sim.background.needle_psf=speckle", "sim.background.shaft_gaps=[0,
 # The quickstart as these recipes were measured (U-Net/resnet18 with smp's default decoder, 40 x 16 frames): the
 # quickstart itself moved to a lighter decoder and 12 frames per sweep (benchmarks/demo.md); pinned so that
 # every seed of a row trains the same network on the same frames.
-QUICKSTART = ["experiment=quickstart", "generator.decoder_channels=null", "data.simulate.frames_per_sweep=16"]
-LIGHT = ["experiment=quickstart", "generator.decoder_channels=[128,64,32,16,8]", "data.simulate.frames_per_sweep=12"]
+# Both without the quickstart's later BCE term (loss.terms.bce.weight, benchmarks/demo.md).
+QUICKSTART = ["experiment=quickstart", "generator.decoder_channels=null", "data.simulate.frames_per_sweep=16",
+              "loss.terms.bce.weight=0.0"]
+LIGHT = ["experiment=quickstart", "generator.decoder_channels=[128,64,32,16,8]", "data.simulate.frames_per_sweep=12",
+         "loss.terms.bce.weight=0.0"]
 RECIPES = {
     "quickstart": QUICKSTART,
     "quickstart-light": LIGHT,  # its own data folder: sim.yaml's data.root names the frames per sweep

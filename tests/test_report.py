@@ -275,19 +275,26 @@ def test_tune_benchmark_composes_its_study_in_a_fresh_process(tmp_path):
 
 
 def test_demo_bench_before_and_previous_recipes_are_the_older_quickstart():
-    """bench_demo's `before` and `previous` rows keep smp's default decoder and 40 x 16 frames on the current
-    quickstart (a `before` breakdown run on the light decoder measured 1018 s where the old recipe takes 2220 s)."""
+    """bench_demo's `before` row keeps smp's default decoder, 40 x 16 frames and no BCE on the current quickstart
+    (a `before` breakdown run on the light decoder measured 1018 s where the old recipe takes 2220 s); `previous`
+    is the current quickstart without its BCE term, everything else equal."""
+    from omegaconf import OmegaConf
+
     from advseg.config import compose_config
     from advseg.jobs.schemas import register_schemas
 
     bench = bench_script("bench_demo")
     register_schemas()
     after = compose_config("demo", bench.RECIPES["after"])
-    for recipe in ("before", "previous"):
-        cfg = compose_config("demo", bench.RECIPES[recipe])
-        assert cfg.generator.decoder_channels is None and cfg.generator.encoder == after.generator.encoder
-        assert (cfg.data.simulate.n_sweeps, cfg.data.simulate.frames_per_sweep) == (40, 16)
+    before = compose_config("demo", bench.RECIPES["before"])
+    assert before.generator.decoder_channels is None and before.generator.encoder == after.generator.encoder
+    assert (before.data.simulate.n_sweeps, before.data.simulate.frames_per_sweep) == (40, 16)
+    assert before.loss.terms.bce.weight == 0.0 and after.loss.terms.bce.weight == 1.0
     assert list(after.generator.decoder_channels) == [128, 64, 32, 16, 8] and after.data.simulate.frames_per_sweep == 12
+    previous = OmegaConf.to_container(compose_config("demo", bench.RECIPES["previous"]))
+    expected = OmegaConf.to_container(after)
+    expected["loss"]["terms"]["bce"]["weight"] = 0.0
+    assert previous == expected
 
 
 def test_domain_recipes_keep_the_network_and_frames_they_were_measured_with():
@@ -302,7 +309,9 @@ def test_domain_recipes_keep_the_network_and_frames_they_were_measured_with():
         cfg = compose_config("train", bench.RECIPES[recipe])
         assert cfg.generator.decoder_channels is None and cfg.generator.encoder == "resnet18"
         assert (cfg.data.simulate.n_sweeps, cfg.data.simulate.frames_per_sweep) == (40, 16)
+        assert cfg.loss.terms.bce.weight == 0.0  # measured before the quickstart's BCE term
     light = compose_config("train", bench.RECIPES["quickstart-light"])
+    assert light.loss.terms.bce.weight == 0.0
     assert list(light.generator.decoder_channels) == [128, 64, 32, 16, 8]
     assert light.data.simulate.frames_per_sweep == 12
     assert light.data.root != compose_config("train", bench.RECIPES["quickstart"]).data.root  # no shared folder

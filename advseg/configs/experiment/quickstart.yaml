@@ -1,5 +1,5 @@
 # @package _global_
-# CPU-sized AdvSeg-Net: 128 x 128 frames, U-Net/resnet18, Dice + CL, then + Adv. Half the sweeps
+# CPU-sized AdvSeg-Net: 128 x 128 frames, U-Net/resnet18, Dice + BCE + CL, then + Adv. Half the sweeps
 # are composites (simulated needles on real needle-free tissue from the vendored background
 # library; 30 % of their needle frames seen across the needle), the simulated half alternates
 # insertion and transverse sweeps (mode=both: the model also finds the short line the robot's
@@ -33,6 +33,10 @@ generator:
   decoder_channels: [128, 64, 32, 16, 8]
 loss:
   terms:
+    # Dice + BCE (+ the paper's CL and Adv): BCE's per-pixel gradient on the thin needle. Held-out IoU over training
+    # seeds 42, 1, 2 on one 2-core AVX2 EPYC: 0.359, 0.370, 0.371 against 0.344, 0.333, 0.329 without it, at the
+    # same cost (benchmarks/demo.md)
+    bce: {weight: 1.0}
     contextual:
       vgg_weights: null
       layers: [relu2_2]
