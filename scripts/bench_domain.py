@@ -3,8 +3,9 @@
 Recipes:
   quickstart     the quickstart experiment as measured here (both phases, its own data and epochs; smp's
                  default decoder and 16 frames per sweep, pinned in QUICKSTART)
-  quickstart-light  the quickstart of commit 1fe5d87 on: half-width decoder ([128,64,32,16,8]) and 12 frames
-                 per sweep (pinned in LIGHT; benchmarks/demo.md)
+  quickstart-light  the quickstart of commits 1fe5d87 to 852ae1f: half-width decoder ([128,64,32,16,8]) and 12
+                 frames per sweep, Dice without BCE (pinned in LIGHT; benchmarks/demo.md)
+  quickstart-bce the quickstart as it now is (1eb4bba on): quickstart-light with Dice + BCE
   quickstart+real  the same with composites rendered like the real recording (speckle-sized PSF, gaps, 3 blends)
   quickstart+real+neg  the same, a quarter of every epoch real needle-free frames (the training sources'
                  train files, empty masks), drawn by hard-negative mining (data.mix mine: true), and
@@ -65,6 +66,8 @@ LIGHT = ["experiment=quickstart", "generator.decoder_channels=[128,64,32,16,8]",
 RECIPES = {
     "quickstart": QUICKSTART,
     "quickstart-light": LIGHT,  # its own data folder: sim.yaml's data.root names the frames per sweep
+    "quickstart-bce": [*(o for o in LIGHT if not o.startswith("loss.terms.bce")),  # quickstart-light's frames
+                       "loss.terms.bce.weight=1.0"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
@@ -422,7 +425,8 @@ def write_markdown(results: dict, out: Path) -> None:
         f"and CPU in the per-seed table. Seeds {results['seeds']} (model, split and data seed); "
         f"mean +- std over seeds; best checkpoint by validation IoU. The `quickstart` recipes are the quickstart "
         "experiment with smp's default decoder and 40 x 16 frames (`QUICKSTART` in the script), except "
-        "`quickstart-light`, the quickstart as it now is (`LIGHT`: half-width decoder, 40 x 12 frames, [demo.md](demo.md)), "
+        "`quickstart-light` (`LIGHT`: half-width decoder, 40 x 12 frames, [demo.md](demo.md); the quickstart until "
+        "`852ae1f`) and `quickstart-bce` (the same with Dice + BCE, the quickstart as it now is), "
         f"with their changes; `sim` and `composite*` are the older budget ({results['epochs']} supervised epochs, "
         "no adversarial phase).",
         "",

@@ -315,6 +315,9 @@ def test_domain_recipes_keep_the_network_and_frames_they_were_measured_with():
     assert list(light.generator.decoder_channels) == [128, 64, 32, 16, 8]
     assert light.data.simulate.frames_per_sweep == 12
     assert light.data.root != compose_config("train", bench.RECIPES["quickstart"]).data.root  # no shared folder
+    with_bce = compose_config("train", bench.RECIPES["quickstart-bce"])
+    assert with_bce.loss.terms.bce.weight == 1.0 and with_bce.generator == light.generator
+    assert with_bce.data.root == light.data.root and with_bce.loss.terms.dice == light.loss.terms.dice
 
 
 def test_predict_bench_bare_script_loads_a_checkpoint_with_its_own_decoder_widths(learned_run, tmp_path):
