@@ -411,6 +411,11 @@ def _ms(values: list[float]) -> str:
     return f"{v.mean():.3f} +- {v.std(ddof=1) if len(v) > 1 else 0.0:.3f}"
 
 
+def seeds_of(results: dict) -> list[int]:
+    """Every seed with a row, over all recipes (a --merge run's own --seeds may be fewer)."""
+    return sorted({int(r["seed"]) for rows in results["recipes"].values() for r in rows})
+
+
 def write_markdown(results: dict, out: Path) -> None:
     """``domain.md`` (generated part + the kept commentary) and ``domain.json``, written whole."""
     from advseg.report.benchmark import md_table, write_report
@@ -422,7 +427,8 @@ def write_markdown(results: dict, out: Path) -> None:
         "",
         f"Produced by `python scripts/bench_domain.py` at commit `{results['commit']}` on "
         f"{describe_hardware(results['hardware'])}; rows kept from an earlier run (`--merge`) name their own commit "
-        f"and CPU in the per-seed table. Seeds {results['seeds']} (model, split and data seed); "
+        f"and CPU in the per-seed table. Seeds {seeds_of(results)} (model, split and data seed; the per-seed "
+        "table lists each recipe's); "
         f"mean +- std over seeds; best checkpoint by validation IoU. The `quickstart` recipes are the quickstart "
         "experiment with smp's default decoder and 40 x 16 frames (`QUICKSTART` in the script), except "
         "`quickstart-light` (`LIGHT`: half-width decoder, 40 x 12 frames, [demo.md](demo.md); the quickstart until "

@@ -339,6 +339,13 @@ def test_predict_bench_bare_script_loads_a_checkpoint_with_its_own_decoder_width
         assert [int(r[0]) for r in csv.reader(f)] == [0, 1, 2]
 
 
+def test_domain_header_names_every_seed_with_a_row():
+    """A --merge run of one seed keeps the other recipes' three: the header lists the seeds of all rows."""
+    bench = bench_script("bench_domain")
+    results = {"recipes": {"a": [{"seed": 0}, {"seed": 1}, {"seed": 2}], "b": [{"seed": 0}]}, "seeds": [0]}
+    assert bench.seeds_of(results) == [0, 1, 2]
+
+
 def test_predict_bench_keeps_one_export_per_checkpoint(tmp_path):
     """bench_predict reuses an export only for the checkpoint it was made from: another file, or the same path
     retrained, gets its own folder (a folder per backend alone once timed and compared a stale model)."""
