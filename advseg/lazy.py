@@ -38,10 +38,10 @@ def lazy_exports(package: str, table: dict[str, str]) -> tuple[Callable[[str], A
         if name not in table:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
         value = getattr(importlib.import_module(table[name], package), name)
-        setattr(importlib.import_module(package), name, value)
+        setattr(module, name, value)
         return value
 
     def __dir__() -> list[str]:
-        return sorted(set(table) | set(vars(sys.modules[package])))
+        return sorted(set(table) | set(vars(module)))
 
     return __getattr__, __dir__

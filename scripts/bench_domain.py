@@ -61,13 +61,13 @@ REALISTIC = ["sim.background.needle_psf=speckle", "sim.background.shaft_gaps=[0,
 # Both without the quickstart's later BCE term (loss.terms.bce.weight, benchmarks/demo.md).
 QUICKSTART = ["experiment=quickstart", "generator.decoder_channels=null", "data.simulate.frames_per_sweep=16",
               "loss.terms.bce.weight=0.0"]
-LIGHT = ["experiment=quickstart", "generator.decoder_channels=[128,64,32,16,8]", "data.simulate.frames_per_sweep=12",
-         "loss.terms.bce.weight=0.0"]
+LIGHT_NETWORK = ["experiment=quickstart", "generator.decoder_channels=[128,64,32,16,8]",
+                 "data.simulate.frames_per_sweep=12"]
+LIGHT = [*LIGHT_NETWORK, "loss.terms.bce.weight=0.0"]
 RECIPES = {
     "quickstart": QUICKSTART,
     "quickstart-light": LIGHT,  # its own data folder: sim.yaml's data.root names the frames per sweep
-    "quickstart-bce": [*(o for o in LIGHT if not o.startswith("loss.terms.bce")),  # quickstart-light's frames
-                       "loss.terms.bce.weight=1.0"],
+    "quickstart-bce": [*LIGHT_NETWORK, "loss.terms.bce.weight=1.0"],  # quickstart-light's network and frames
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],

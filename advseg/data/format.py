@@ -183,10 +183,14 @@ def is_colour(img: np.ndarray) -> bool:
     return not (np.array_equal(c[..., 0], c[..., 1]) and np.array_equal(c[..., 0], c[..., -1]))
 
 
+def full_scale(dtype: np.dtype) -> float:
+    """The grey level that means 1.0 for a frame of this type: 65535 for 16-bit frames, 255 otherwise."""
+    return 65535.0 if dtype == np.uint16 else 255.0
+
+
 def to_unit_float(img: np.ndarray) -> np.ndarray:
     """Grayscale 8/16-bit image -> float32 in [0, 1] by its bit depth."""
-    scale = 65535.0 if img.dtype == np.uint16 else 255.0
-    return img.astype(np.float32) / scale
+    return img.astype(np.float32) / full_scale(img.dtype)
 
 
 def read_manifest(root: Path) -> list[dict[str, str]] | None:

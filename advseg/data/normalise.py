@@ -10,7 +10,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from .format import to_unit_float
+from .format import full_scale, to_unit_float
 
 NORMALISATIONS = ("minmax", "unit", "zscore")
 
@@ -37,7 +37,7 @@ def normalise_resized(img: np.ndarray, mode: str, resize: Callable[[np.ndarray],
     if mode not in ("unit", "minmax") or img.ndim != 2 or img.dtype not in (np.uint8, np.uint16):
         return resize(normalise(img, mode))
     if mode == "unit":
-        lo, hi = 0.0, 65535.0 if img.dtype == np.uint16 else 255.0
+        lo, hi = 0.0, full_scale(img.dtype)
     else:
         lo, hi = cv2.minMaxLoc(img)[:2]
     small = resize(img.astype(np.float32))
