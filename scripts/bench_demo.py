@@ -4,8 +4,8 @@ Two parts, each measured in fresh processes:
 
 1. **The whole command**, as users run it: ``scripts/demo.py`` from launch to exit with an empty
    data folder (simulation, training, held-out simulation and evaluation), for the current code
-   and recipe (``after``), for the current code with the recipe just before its BCE term
-   (``previous``) and for the code and quickstart recipe of ``--before-ref`` (a git worktree of that
+   and recipe (``after``), for the current code with the recipe just before its four-stage encoder and quarter-width
+   decoder (``previous``) and for the code and quickstart recipe of ``--before-ref`` (a git worktree of that
    commit, ``before``). The held-out IoU of each run is reported beside its time.
 2. **A breakdown** of each recipe (``before`` is that recipe's settings on the current code):
    simulation, data loading and augmentation (cProfile's top functions), the training step split
@@ -42,10 +42,13 @@ sys.path.insert(0, str(ROOT))
 
 # The quickstart recipe of --before-ref, expressed on the current code (its simulation was one process).
 BEFORE_OVERRIDES = ["channels_last=false", "loss.terms.contextual.downsample=1", "generator.decoder_channels=null",
+                    "generator.encoder_depth=5",
                     "data.simulate.n_sweeps=40", "data.simulate.frames_per_sweep=16", "phases.supervised_epochs=12",
                     "phases.adversarial_epochs=3", "loss.terms.bce.weight=0.0"]
-# The quickstart just before Dice + BCE (its lighter decoder and 12 frames per sweep kept), on the current code.
-PREVIOUS_OVERRIDES = ["loss.terms.bce.weight=0.0"]
+# The quickstart just before its four-stage encoder, quarter-width decoder and 4x-pooled contextual loss
+# (1eb4bba-5065793: Dice + BCE, five stages, the half-width decoder, 2x pooling), on the current code.
+PREVIOUS_OVERRIDES = ["generator.encoder_depth=5", "generator.decoder_channels=[128,64,32,16,8]",
+                      "loss.terms.contextual.downsample=2"]
 RECIPES = {"before": BEFORE_OVERRIDES, "previous": PREVIOUS_OVERRIDES, "after": []}
 SIM_WORKERS = {"before": 1, "previous": None, "after": None}
 ISA_ENV = {"native": {}, "avx2": {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2",
@@ -242,7 +245,8 @@ def report(res: dict, args) -> str:
              (" This CPU's native kernels already are AVX2, so its `avx2` runs were skipped as repeats of `native`."
               if res.get("avx2_skipped") else ""), "",
              "`before`: the quickstart recipe and code of commit `" + args.before_ref + "`; `after`: this commit's; "
-             "`previous`: this commit's code with the quickstart recipe just before its BCE term ("
+             "`previous`: this commit's code with the quickstart's network and contextual loss just before its four-stage "
+             "encoder ("
              + ", ".join(f"`{o}`" for o in PREVIOUS_OVERRIDES) + "). "
              "Before's breakdown runs its settings (" + ", ".join(f"`{o}`" for o in BEFORE_OVERRIDES) +
              ", one simulation process) on the current code.", ""]

@@ -5,7 +5,9 @@ Recipes:
                  default decoder and 16 frames per sweep, pinned in QUICKSTART)
   quickstart-light  the quickstart of commits 1fe5d87 to 852ae1f: half-width decoder ([128,64,32,16,8]) and 12
                  frames per sweep, Dice without BCE (pinned in LIGHT; benchmarks/demo.md)
-  quickstart-bce the quickstart as it now is (1eb4bba on): quickstart-light with Dice + BCE
+  quickstart-bce the quickstart of 1eb4bba to 5065793: quickstart-light with Dice + BCE
+  quickstart-d4  the quickstart as it now is: quickstart-bce on four encoder stages, a quarter-width decoder
+                 ([32,16,8,8]) and the contextual loss on 4x-pooled masks (benchmarks/demo.md)
   quickstart+real  the same with composites rendered like the real recording (speckle-sized PSF, gaps, 3 blends)
   quickstart+real+neg  the same, a quarter of every epoch real needle-free frames (the training sources'
                  train files, empty masks), drawn by hard-negative mining (data.mix mine: true), and
@@ -59,15 +61,22 @@ REALISTIC = ["sim.background.needle_psf=speckle", "sim.background.shaft_gaps=[0,
 # quickstart itself moved to a lighter decoder and 12 frames per sweep (benchmarks/demo.md); pinned so that
 # every seed of a row trains the same network on the same frames.
 # Both without the quickstart's later BCE term (loss.terms.bce.weight, benchmarks/demo.md).
-QUICKSTART = ["experiment=quickstart", "generator.decoder_channels=null", "data.simulate.frames_per_sweep=16",
+# The network and contextual loss of the quickstart until 5065793 (all five encoder stages, VGG19 on 2x-pooled masks).
+FIVE_STAGES = ["generator.encoder_depth=5", "loss.terms.contextual.downsample=2"]
+QUICKSTART = ["experiment=quickstart", *FIVE_STAGES, "generator.decoder_channels=null", "data.simulate.frames_per_sweep=16",
               "loss.terms.bce.weight=0.0"]
-LIGHT_NETWORK = ["experiment=quickstart", "generator.decoder_channels=[128,64,32,16,8]",
+LIGHT_NETWORK = ["experiment=quickstart", *FIVE_STAGES, "generator.decoder_channels=[128,64,32,16,8]",
                  "data.simulate.frames_per_sweep=12"]
 LIGHT = [*LIGHT_NETWORK, "loss.terms.bce.weight=0.0"]
 RECIPES = {
     "quickstart": QUICKSTART,
     "quickstart-light": LIGHT,  # its own data folder: sim.yaml's data.root names the frames per sweep
     "quickstart-bce": [*LIGHT_NETWORK, "loss.terms.bce.weight=1.0"],  # quickstart-light's network and frames
+    # the quickstart as it now is: quickstart-bce's frames and losses on four encoder stages, a quarter-width decoder
+    # and the contextual loss on 4x-pooled masks
+    "quickstart-d4": ["experiment=quickstart", "generator.encoder_depth=4", "generator.decoder_channels=[32,16,8,8]",
+                      "loss.terms.contextual.downsample=4", "data.simulate.frames_per_sweep=12",
+                      "loss.terms.bce.weight=1.0"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
@@ -432,7 +441,8 @@ def write_markdown(results: dict, out: Path) -> None:
         f"mean +- std over seeds; best checkpoint by validation IoU. The `quickstart` recipes are the quickstart "
         "experiment with smp's default decoder and 40 x 16 frames (`QUICKSTART` in the script), except "
         "`quickstart-light` (`LIGHT`: half-width decoder, 40 x 12 frames, [demo.md](demo.md); the quickstart until "
-        "`852ae1f`) and `quickstart-bce` (the same with Dice + BCE, the quickstart as it now is), "
+        "`852ae1f`), `quickstart-bce` (the same with Dice + BCE, the quickstart until `5065793`) and `quickstart-d4` "
+        "(the quickstart as it now is: four encoder stages, decoder [32,16,8,8], contextual loss on 4x-pooled masks), "
         f"with their changes; `sim` and `composite*` are the older budget ({results['epochs']} supervised epochs, "
         "no adversarial phase).",
         "",

@@ -11,7 +11,7 @@ def test_demo_trains_on_both_modes_and_scores_each_kind_of_frame(tmp_path, capsy
     over = [f"paths.output_dir={tmp_path / 'run'}", f"paths.data_dir={tmp_path / 'data'}", "debug=fast",
             "data.simulate.n_sweeps=4", "data.simulate.frames_per_sweep=3", "data.simulate.image_size=[64,64]",
             "data.image_size=[64,64]", "data.batch_size=4", "heldout.n_sweeps=4", "heldout.frames_per_sweep=2",
-            "heldout.n_overlays=1", "generator.encoder=mobilenet_v2", "generator.decoder_channels=[64,32,16,16,8]",
+            "heldout.n_overlays=1", "generator.encoder=mobilenet_v2",  # the quickstart's four stages and decoder widths
             "loss.terms.contextual.layers=[relu1_2]", "trainer.accelerator=cpu"]
     summary = demo(compose_cfg("demo", over))
     # 4 sweeps with half composites: one insertion, one transverse, two composite sweeps (held out: the same mix)

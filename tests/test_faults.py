@@ -152,6 +152,9 @@ def test_training_into_a_finished_run_is_refused(tiny_run):
     ("optim.generator.lr=0", "optim.generator.lr"),
     ("data.simulate.composite_fraction=1.5", "data.simulate.composite_fraction"),
     ("data.crop=sometimes", "data.crop"),
+    ("generator.encoder_depth=7", "generator.encoder_depth"),
+    ("generator.encoder_depth=5", "generator.decoder_channels"),  # the quickstart's four widths for five stages
+    ("generator.decoder_channels=[32,16,0,8]", "generator.decoder_channels"),
 ])
 def test_nonsense_settings_are_refused_naming_the_key(override, key):
     cfg = compose_cfg("train", ["experiment=quickstart", override])

@@ -275,9 +275,10 @@ def test_tune_benchmark_composes_its_study_in_a_fresh_process(tmp_path):
 
 
 def test_demo_bench_before_and_previous_recipes_are_the_older_quickstart():
-    """bench_demo's `before` row keeps smp's default decoder, 40 x 16 frames and no BCE on the current quickstart
-    (a `before` breakdown run on the light decoder measured 1018 s where the old recipe takes 2220 s); `previous`
-    is the current quickstart without its BCE term, everything else equal."""
+    """bench_demo's `before` row keeps smp's default decoder on all five encoder stages, 40 x 16 frames and no BCE on
+    the current quickstart (a `before` breakdown run on the light decoder measured 1018 s where the old recipe takes
+    2220 s); `previous` is the current quickstart with the five-stage encoder, the half-width decoder and the
+    contextual loss pooled 2x (1eb4bba-5065793), everything else equal."""
     from omegaconf import OmegaConf
 
     from advseg.config import compose_config
@@ -288,12 +289,15 @@ def test_demo_bench_before_and_previous_recipes_are_the_older_quickstart():
     after = compose_config("demo", bench.RECIPES["after"])
     before = compose_config("demo", bench.RECIPES["before"])
     assert before.generator.decoder_channels is None and before.generator.encoder == after.generator.encoder
+    assert before.generator.encoder_depth == 5 and after.generator.encoder_depth == 4
     assert (before.data.simulate.n_sweeps, before.data.simulate.frames_per_sweep) == (40, 16)
     assert before.loss.terms.bce.weight == 0.0 and after.loss.terms.bce.weight == 1.0
-    assert list(after.generator.decoder_channels) == [128, 64, 32, 16, 8] and after.data.simulate.frames_per_sweep == 12
+    assert list(after.generator.decoder_channels) == [32, 16, 8, 8] and after.data.simulate.frames_per_sweep == 12
+    assert after.loss.terms.contextual.downsample == 4
     previous = OmegaConf.to_container(compose_config("demo", bench.RECIPES["previous"]))
     expected = OmegaConf.to_container(after)
-    expected["loss"]["terms"]["bce"]["weight"] = 0.0
+    expected["generator"].update(encoder_depth=5, decoder_channels=[128, 64, 32, 16, 8])
+    expected["loss"]["terms"]["contextual"]["downsample"] = 2
     assert previous == expected
 
 
@@ -318,6 +322,12 @@ def test_domain_recipes_keep_the_network_and_frames_they_were_measured_with():
     with_bce = compose_config("train", bench.RECIPES["quickstart-bce"])
     assert with_bce.loss.terms.bce.weight == 1.0 and with_bce.generator == light.generator
     assert with_bce.data.root == light.data.root and with_bce.loss.terms.dice == light.loss.terms.dice
+    for recipe in ("quickstart", "quickstart-light", "quickstart-bce"):  # the five-stage network they were measured on
+        cfg = compose_config("train", bench.RECIPES[recipe])
+        assert cfg.generator.encoder_depth == 5 and cfg.loss.terms.contextual.downsample == 2
+    now = compose_config("train", ["experiment=quickstart"])
+    d4 = compose_config("train", bench.RECIPES["quickstart-d4"])
+    assert d4.generator == now.generator and d4.loss == now.loss and d4.data == now.data
 
 
 def test_predict_bench_bare_script_loads_a_checkpoint_with_its_own_decoder_widths(learned_run, tmp_path):

@@ -42,9 +42,31 @@ SELECT_RULES = ("last_phase", "supervised", "adversarial", "overall")
 MONITOR_KEYS = ("val/iou", "val/dice", "val/recall", "val/precision", "val/marked_empty_frames", "val/loss")
 
 
+# Architectures whose decoder has one block per encoder stage (generator.decoder_channels: one width each).
+STAGED_DECODERS = ("unet", "unetplusplus", "unet++", "attention_unet")
+
+
+def _check_generator(gen: Any) -> None:
+    """``generator.encoder_depth`` is an integer 1-5 and a U-Net-family ``decoder_channels`` lists one width per stage."""
+    if gen is None:
+        return
+    depth = select(gen, "encoder_depth", 5)
+    check_number("generator.encoder_depth", depth, low=1, high=5, integer=True)
+    arch = str(select(gen, "arch", "unet")).lower().replace("-", "_")
+    widths = to_plain(select(gen, "decoder_channels"))
+    if arch in STAGED_DECODERS and widths is not None:
+        if not (isinstance(widths, list) and all(isinstance(w, int) and not isinstance(w, bool) and w > 0
+                                                 for w in widths)):
+            raise ConfigError(f"generator.decoder_channels={widths!r}: must be null or a list of positive integers")
+        if len(widths) != int(depth):
+            raise ConfigError(f"generator.decoder_channels={widths}: {len(widths)} widths for generator.encoder_depth="
+                              f"{depth}; give one width per encoder stage")
+
+
 def validate_train_config(cfg: DictConfig) -> None:
     """Raise :class:`ConfigError` for the first invalid setting of a training config."""
     data = cfg.data
+    _check_generator(select(cfg, "generator"))
     check_size("data.image_size", to_plain(select(data, "image_size")), optional=True)
     check_number("data.multiple", select(data, "multiple", 32), low=1, integer=True)
     check_number("data.batch_size", select(data, "batch_size"), low=1, integer=True)

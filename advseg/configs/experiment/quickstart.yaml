@@ -1,5 +1,5 @@
 # @package _global_
-# CPU-sized AdvSeg-Net: 128 x 128 frames, U-Net/resnet18, Dice + BCE + CL, then + Adv. Half the sweeps
+# CPU-sized AdvSeg-Net: 128 x 128 frames, U-Net on resnet18's first four stages, Dice + BCE + CL, then + Adv. Half the sweeps
 # are composites (simulated needles on real needle-free tissue from the vendored background
 # library; 30 % of their needle frames seen across the needle), the simulated half alternates
 # insertion and transverse sweeps (mode=both: the model also finds the short line the robot's
@@ -26,11 +26,13 @@ sim:
     transverse_fraction: 0.3   # composites seen across the needle too: its short line on real tissue
 generator:
   encoder: resnet18
-  # Half of smp's default decoder widths (256..16): on a 2-core AVX2-only EPYC a training step of batch 8 takes
-  # 460 ms instead of 697 and a 128 px frame 22 ms instead of 38. With 12 frames per sweep the whole demo took
-  # 7.2 min instead of 12.8-17.3, held-out IoU 0.344 and 0.323 against 0.349 and 0.357 (training seeds 42
-  # and 1): 0.02 less on average, the issue's tolerance (benchmarks/demo.md)
-  decoder_channels: [128, 64, 32, 16, 8]
+  # The encoder's first four stages (stride 16, no 512-channel stage) and a quarter-width decoder: on a 2-core
+  # AVX2-only EPYC whose matrix multiply runs at 48 GFLOP/s (make demo 3.4x as long as on the host of 1eb4bba's numbers) a
+  # generator + Dice + BCE step of batch 8 takes 0.73 s instead of 1.37 (the half-width, five-stage network of 1fe5d87-5065793,
+  # decoder [128,64,32,16,8]). Held-out IoU over training seeds 42, 1, 2: 0.368, 0.343, 0.414 (mean 0.375) against
+  # 0.359, 0.370, 0.371 (0.367); make demo there 12 min 41 s against 22 min 59 s (benchmarks/demo.md)
+  encoder_depth: 4
+  decoder_channels: [32, 16, 8, 8]
 loss:
   terms:
     # Dice + BCE (+ the paper's CL and Adv): BCE's per-pixel gradient on the thin needle. Held-out IoU over training
@@ -40,7 +42,9 @@ loss:
     contextual:
       vgg_weights: null
       layers: [relu2_2]
-      downsample: 2   # VGG19 on 64 x 64 pooled masks: a quarter of its cost (it was half of each step)
+      # VGG19 on 32 x 32 pooled masks (the same Eq. 2, weight 0.001): on the slow EPYC above 0.13 s a step instead
+      # of 0.48 at 64 x 64 (2x pooling, 1fe5d87-5065793)
+      downsample: 4
 phases:
   supervised_epochs: 12
   adversarial_epochs: 3
