@@ -42,7 +42,7 @@ BARE = textwrap.dedent('''
     g = c["hyper_parameters"]["generator"]
     extra = {"decoder_channels": list(g["decoder_channels"])} if g.get("decoder_channels") else {}
     net = smp.create_model(g["arch"], encoder_name=g["encoder"], encoder_weights=None, in_channels=1, classes=1,
-                           **extra)
+                           encoder_depth=int(g.get("encoder_depth", 5)), **extra)
     net.load_state_dict({k[10:]: v for k, v in c["state_dict"].items() if k.startswith("generator.")})
     net.eval()
     size = c["hyper_parameters"]["preprocess"]["image_size"]

@@ -349,6 +349,31 @@ def test_predict_bench_bare_script_loads_a_checkpoint_with_its_own_decoder_width
         assert [int(r[0]) for r in csv.reader(f)] == [0, 1, 2]
 
 
+def test_predict_bench_bare_script_builds_the_checkpoints_encoder_depth(tmp_path):
+    """The bare script builds as many encoder stages as the checkpoint's generator (the quickstart's four, with four
+    decoder widths; built with smp's five it refused the quickstart model), so its masks are the checkpoint's own."""
+    import subprocess
+    import sys
+
+    import torch
+
+    from advseg.models import build_generator
+
+    bench = bench_script("bench_predict")
+    spec = {"arch": "unet", "encoder": "mobilenet_v2", "encoder_depth": 4, "decoder_channels": [32, 16, 8, 8]}
+    net = build_generator(**spec).eval()
+    ckpt = tmp_path / "d4.ckpt"
+    torch.save({"hyper_parameters": {"generator": spec, "preprocess": {"image_size": [64, 64]}},
+                "state_dict": {f"generator.{k}": v for k, v in net.state_dict().items()}}, ckpt)
+    video = tmp_path / "rec.mp4"
+    bench.make_video(video, 2, (64, 64))
+    (tmp_path / "bare.py").write_text(bench.BARE)
+    proc = subprocess.run([sys.executable, str(tmp_path / "bare.py"), str(ckpt), str(video), str(tmp_path), "1"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-1500:]
+    assert proc.stdout.split()[-1] == "2"
+
+
 def test_domain_header_names_every_seed_with_a_row():
     """A --merge run of one seed keeps the other recipes' three: the header lists the seeds of all rows."""
     bench = bench_script("bench_domain")
