@@ -27,10 +27,10 @@ sim:
 generator:
   encoder: resnet18
   # The encoder's first four stages (stride 16, no 512-channel stage) and a quarter-width decoder: on a 2-core
-  # AVX2-only EPYC whose matrix multiply runs at 48 GFLOP/s (make demo 3.4x as long as on the host of 1eb4bba's numbers) a
+  # AVX2-only EPYC whose matrix multiply runs at 48 GFLOP/s (the previous make demo 2.8x as long as on the host of 1eb4bba's numbers) a
   # generator + Dice + BCE step of batch 8 takes 0.73 s instead of 1.37 (the half-width, five-stage network of 1fe5d87-5065793,
   # decoder [128,64,32,16,8]). Held-out IoU over training seeds 42, 1, 2: 0.368, 0.343, 0.414 (mean 0.375) against
-  # 0.359, 0.370, 0.371 (0.367); make demo there 12 min 41 s against 22 min 59 s (benchmarks/demo.md)
+  # 0.359, 0.370, 0.371 (0.367); make demo there 681 s against 1138 s side by side (benchmarks/demo.md)
   encoder_depth: 4
   decoder_channels: [32, 16, 8, 8]
 loss:
