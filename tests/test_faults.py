@@ -162,6 +162,25 @@ def test_nonsense_settings_are_refused_naming_the_key(override, key):
         validate_train_config(cfg)
 
 
+@pytest.mark.parametrize("arch", ["unet_plusplus", "UNet++", "AttentionUnet", "attention-unet"])
+def test_decoder_widths_are_checked_for_every_spelling_of_a_staged_decoder(arch):
+    """The light check and build_generator share one spelling table: each alias of a U-Net-family decoder gets the
+    width check (before, ``unet_plusplus`` and ``AttentionUnet`` skipped it and reached smp's ValueError)."""
+    cfg = compose_cfg("train", ["experiment=quickstart", f"generator.arch={arch}", "generator.encoder_depth=5"])
+    with pytest.raises(ConfigError, match=r"4 widths for generator\.encoder_depth=5"):
+        validate_train_config(cfg)
+    ok = compose_cfg("train", ["experiment=quickstart", f"generator.arch={arch}"])
+    validate_train_config(ok)  # four widths for four stages
+
+
+def test_the_architecture_names_load_without_torch():
+    code = ("import sys\nfrom advseg.models.names import canonical_arch\nimport advseg.training.validate\n"
+            "print(canonical_arch('Unet_PlusPlus'), [m for m in ('torch', 'segmentation_models_pytorch') if m in sys.modules])\n"
+            "from advseg.models import build_generator, canonical_arch as c\nprint(build_generator.__module__, c('UNet++'))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=ENV, timeout=300, check=True)
+    assert proc.stdout.splitlines() == ["unetplusplus []", "advseg.models.generators unetplusplus"]
+
+
 @pytest.mark.slow
 def test_nonsense_setting_on_the_command_line_exits_2_before_any_work(tmp_path):
     proc = run("train", "experiment=quickstart", "data.image_size=[64]", f"paths.output_dir={tmp_path / 'r'}")

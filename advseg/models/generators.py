@@ -16,9 +16,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-# Names accepted besides smp's own architecture names (case-insensitive).
-ALIASES = {"unet": "unet", "unetplusplus": "unetplusplus", "unet++": "unetplusplus", "deeplabv3plus": "deeplabv3plus",
-           "deeplabv3+": "deeplabv3plus"}
+from .names import canonical_arch
 
 
 class AttentionGate(nn.Module):
@@ -67,13 +65,6 @@ class AttentionUnet(smp.Unet):
         for block, g, s in zip(self.decoder.blocks, in_ch, skip_ch):
             blocks.append(_GatedDecoderBlock(block, AttentionGate(g, s) if s > 0 else None))
         self.decoder.blocks = nn.ModuleList(blocks)
-
-
-def canonical_arch(arch: str) -> str:
-    key = arch.lower().replace("-", "").replace("_", "")
-    if key == "attentionunet":
-        return "attention_unet"
-    return ALIASES.get(key, key)
 
 
 def available_architectures() -> list[str]:

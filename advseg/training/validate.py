@@ -12,6 +12,7 @@ from omegaconf import DictConfig
 from ..config import ConfigError, check_number, check_size, select, to_plain
 from ..data.crop import CROP_MODES
 from ..data.normalise import NORMALISATIONS
+from ..models.names import STAGED_DECODERS, canonical_arch
 
 # What a run folder's own config.yaml may instantiate on a resume without trust_run_config=true: a
 # run folder is data someone may have sent; only the command line and the project's configs are code.
@@ -42,17 +43,13 @@ SELECT_RULES = ("last_phase", "supervised", "adversarial", "overall")
 MONITOR_KEYS = ("val/iou", "val/dice", "val/recall", "val/precision", "val/marked_empty_frames", "val/loss")
 
 
-# Architectures whose decoder has one block per encoder stage (generator.decoder_channels: one width each).
-STAGED_DECODERS = ("unet", "unetplusplus", "unet++", "attention_unet")
-
-
 def _check_generator(gen: Any) -> None:
     """``generator.encoder_depth`` is an integer 1-5 and a U-Net-family ``decoder_channels`` lists one width per stage."""
     if gen is None:
         return
     depth = select(gen, "encoder_depth", 5)
     check_number("generator.encoder_depth", depth, low=1, high=5, integer=True)
-    arch = str(select(gen, "arch", "unet")).lower().replace("-", "_")
+    arch = canonical_arch(str(select(gen, "arch", "unet")))
     widths = to_plain(select(gen, "decoder_channels"))
     if arch in STAGED_DECODERS and widths is not None:
         if not (isinstance(widths, list) and all(isinstance(w, int) and not isinstance(w, bool) and w > 0
