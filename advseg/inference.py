@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import json
 import numbers
+import threading
 import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Iterator, TypeVar
 
 import numpy as np
 
@@ -23,6 +26,8 @@ from .data.normalise import normalise_resized
 
 if TYPE_CHECKING:
     import torch.nn as nn
+
+T = TypeVar("T")
 
 
 @dataclass
@@ -52,11 +57,14 @@ class ExportedNetwork:
     """An exported generator (ONNX Runtime, OpenVINO or TorchScript) behind one ``__call__``."""
 
     def __init__(self, path: Path, fmt: str, threads: int | None = None, trust_torchscript: bool = False,
-                 low_precision: bool = False):
+                 low_precision: bool = False, streams: int = 1):
         """``low_precision`` (an ``fp16=true`` OpenVINO export): let OpenVINO compute in fp16/bf16 where the CPU
         can; otherwise it computes in fp32 (its CPU default is bf16 on CPUs with AVX-512 BF16 or AMX, which
-        moves probabilities by up to 0.05)."""
+        moves probabilities by up to 0.05). ``streams``: OpenVINO's CPU streams, each running one call at a time
+        on its share of the threads (for calls from several threads, :meth:`Segmenter.predict_stream`). Calls are
+        thread-safe for every format: OpenVINO gets one infer request per calling thread."""
         self.path, self.format = path, fmt
+        self._local = threading.local()
         if fmt == "torchscript" and not trust_torchscript:
             # torch.jit.load runs the file's scripted code (a crafted __setstate__ can write any file).
             raise CheckpointError(f"model={path}: a TorchScript export runs code when it is loaded; pass "
@@ -79,8 +87,10 @@ class ExportedNetwork:
                     core.set_property("CPU", {"INFERENCE_NUM_THREADS": int(threads)})
                 model = core.read_model(str(path))
                 self.input_shape = tuple(int(d) for d in model.inputs[0].get_partial_shape()[-2:].to_shape())
-                self._compiled = core.compile_model(model, "CPU",
-                                                    {"INFERENCE_PRECISION_HINT": "f16" if low_precision else "f32"})
+                props = {"INFERENCE_PRECISION_HINT": "f16" if low_precision else "f32"}
+                if streams > 1:
+                    props["NUM_STREAMS"] = int(streams)
+                self._compiled = core.compile_model(model, "CPU", props)
             elif fmt == "torchscript":
                 import torch
 
@@ -99,7 +109,10 @@ class ExportedNetwork:
         if self.format == "onnx":
             return self._sess.run(None, {"image": x})[0]
         if self.format == "openvino":
-            return np.asarray(self._compiled(x)[0])
+            request = getattr(self._local, "request", None)
+            if request is None:  # one per thread: a request runs one inference at a time
+                request = self._local.request = self._compiled.create_infer_request()
+            return np.asarray(request.infer({0: x})[0])
         import torch
 
         with torch.inference_mode():
@@ -159,11 +172,13 @@ class SegmenterOptions:
             raise ValueError(f"adapt={self.adapt}: adaptation is applied by eval.py and predict.py only")
         return self
 
-    def build(self, threads: int | None = None) -> "Segmenter":
+    def build(self, threads: int | None = None, streams: int = 1) -> "Segmenter":
+        """The segmenter; ``streams``: calls an export runs at once (OpenVINO streams, for :meth:`Segmenter.predict_stream`)."""
         kw = dict(device=self.device, threshold=self.threshold, crop=self.crop, tta=self.tta)
         if self.ckpt_path:
             return Segmenter.from_checkpoint(self.ckpt_path, **kw)
-        return Segmenter.from_model(self.model, threads=threads, trust_torchscript=self.trust_torchscript, **kw)
+        return Segmenter.from_model(self.model, threads=threads, trust_torchscript=self.trust_torchscript,
+                                    streams=streams, **kw)
 
 
 class Segmenter:
@@ -207,14 +222,14 @@ class Segmenter:
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
                         crop: str | None = None, tta: str = "none") -> Segmenter:
         """Rebuild the generator and its pre-processing from an AdvSeg training checkpoint (``crop``: the run's by default)."""
-        from .models import build_generator
+        from .models.generators import build_generator, without_pruned
 
         ckpt = load_training_checkpoint(path)
         hp = ckpt["hyper_parameters"]
         gen_cfg = dict(hp["generator"], encoder_weights=None, init=None)  # the checkpoint holds the weights
         generator = build_generator(**gen_cfg)
         state = {k[len("generator."):]: v for k, v in ckpt["state_dict"].items() if k.startswith("generator.")}
-        load_state_into(generator, state, "ckpt_path", path)
+        load_state_into(generator, without_pruned(generator, state), "ckpt_path", path)
         pre = hp.get("preprocess") or {}
         size = pre.get("image_size")
         lb = Letterbox(tuple(size) if size else None, int(pre.get("multiple", 32)))
@@ -230,7 +245,7 @@ class Segmenter:
     @classmethod
     def from_model(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
                    crop: str | None = None, threads: int | None = None, tta: str = "none",
-                   trust_torchscript: bool = False, require_check: bool = True) -> "Segmenter":
+                   trust_torchscript: bool = False, require_check: bool = True, streams: int = 1) -> "Segmenter":
         """A checkpoint (``.ckpt``) or an export: its folder, its ``model.json`` or the model file next to it.
 
         The export's ``"file"`` must lie inside the folder of its ``model.json`` (no absolute path, no
@@ -261,7 +276,7 @@ class Segmenter:
         if require_check and not isinstance(spec.get("check"), dict):
             raise CheckpointError(f"model={sidecar}: has no check against its checkpoint (an interrupted or foreign "
                                   "export); export again with scripts/export.py")
-        net = ExportedNetwork(file, fmt, threads, trust_torchscript, low_precision=bool(spec.get("fp16")))
+        net = ExportedNetwork(file, fmt, threads, trust_torchscript, low_precision=bool(spec.get("fp16")), streams=streams)
         want = tuple(int(v) for v in spec.get("input_shape", []))
         if net.input_shape is not None and all(isinstance(v, int) for v in net.input_shape) and net.input_shape != want:
             raise CheckpointError(f"model={file}: input {list(net.input_shape)} does not match {sidecar.name}'s "
@@ -326,7 +341,32 @@ class Segmenter:
             probs = self._generator_probs(x)
         prob = probs[0] if len(probs) == 1 else 0.5 * (probs[0] + probs[1][:, ::-1])
         t2 = time.perf_counter()
-        prob = box.uncrop(self.letterbox.to_native(prob, p, nearest=False).astype(np.float32))
+        # cv2.resize returns a fresh array and the network's output is this call's own: no copy is needed
+        prob = self.letterbox.to_native(prob, p, nearest=False).astype(np.float32, copy=False)
+        prob = prob if box.is_whole else box.uncrop(prob)
         mask = prob > self.threshold
         t3 = time.perf_counter()
         return Prediction(prob, mask, 1000 * (t1 - t0), 1000 * (t2 - t1), 1000 * (t3 - t2), box)
+
+    def predict_stream(self, items: Iterable[T], image: Callable[[T], np.ndarray],
+                       workers: int = 1) -> Iterator[tuple[T, Prediction]]:
+        """``(item, predict(image(item)))`` for each item, in order, with up to ``workers`` frames segmented at once
+        in threads (the network, OpenCV and NumPy release the GIL: on a small CPU pre- and post-processing
+        overlap the network). Each prediction equals :meth:`predict`'s; at most ``workers + 1`` are held."""
+        if workers <= 1:
+            for item in items:
+                yield item, self.predict(image(item))
+            return
+        pool = ThreadPoolExecutor(workers, thread_name_prefix="advseg-predict")
+        pending: deque = deque()
+        try:
+            for item in items:
+                pending.append((item, pool.submit(self.predict, image(item))))
+                if len(pending) > workers:
+                    done, future = pending.popleft()
+                    yield done, future.result()
+            while pending:
+                done, future = pending.popleft()
+                yield done, future.result()
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)

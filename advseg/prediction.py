@@ -43,7 +43,12 @@ class FrameSelection:
 def overlay(image: np.ndarray, mask: np.ndarray, needle, flagged: bool) -> np.ndarray:
     """The frame with the predicted mask (red), the fitted needle (cyan), its tip and the monitor's flag."""
     out = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-    out[mask] = (0.5 * out[mask] + np.array([0, 0, 127])).astype(np.uint8)
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size:  # the mask's bounding box only: boolean indexing over the whole frame cost 6 ms at 1080 x 860 px
+        cols = np.flatnonzero(mask.any(axis=0))
+        box = slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1)
+        roi, m = out[box], mask[box]
+        roi[m] = (0.5 * roi[m] + np.array([0, 0, 127])).astype(np.uint8)
     if needle is not None:
         tail = (int(round(needle.tail[1])), int(round(needle.tail[0])))
         tip = (int(round(needle.tip[1])), int(round(needle.tip[0])))
@@ -86,15 +91,18 @@ def _staged(path: Path) -> Path:
 
 def predict_recordings(recs: Sequence[Recording], seg, spacing: tuple[float, float], out: Path,
                        needle_cfg: DetectionConfig | None = None, mon_cfg: MonitorConfig | None = None,
-                       sel: FrameSelection | None = None, video: bool = True, fps: float = 10.0) -> tuple[list[dict], float]:
+                       sel: FrameSelection | None = None, video: bool = True, fps: float = 10.0,
+                       workers: int = 1) -> tuple[list[dict], float]:
     """Segment every selected frame of ``recs`` with ``seg`` into ``out``; returns one row per frame
-    (frame, visible length, reference, misaligned) and the wall time of the frame loop in seconds."""
+    (frame, visible length, reference, misaligned) and the wall time of the frame loop in seconds.
+    ``workers``: frames segmented at once (:meth:`~advseg.inference.Segmenter.predict_stream`); the
+    rows, the monitor and the overlays stay in frame order and equal to one worker's."""
     needle_cfg, mon_cfg, sel = needle_cfg or DetectionConfig(), mon_cfg or MonitorConfig(), sel or FrameSelection()
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
     finals = [out / "needle.csv"] + ([out / f"overlay_{r.path.stem}.mp4" for r in recs] if video else [])
     try:
-        wall = _run(recs, seg, spacing, needle_cfg, mon_cfg, out, rows, sel, video, fps)
+        wall = _run(recs, seg, spacing, needle_cfg, mon_cfg, out, rows, sel, video, fps, workers)
         if not rows:
             raise NoFramesSelected(f"no frames selected (stride={sel.stride}, start_s={sel.start_s}, end_s={sel.end_s})")
         for final in finals:
@@ -107,8 +115,10 @@ def predict_recordings(recs: Sequence[Recording], seg, spacing: tuple[float, flo
 
 
 def _run(recs: Sequence[Recording], seg, spacing: tuple[float, float], needle_cfg: DetectionConfig,
-         mon_cfg: MonitorConfig, out: Path, rows: list[dict], sel: FrameSelection, video: bool, fps: float) -> float:
-    """Every selected frame of every recording: decoded ahead in one thread, overlays encoded in another."""
+         mon_cfg: MonitorConfig, out: Path, rows: list[dict], sel: FrameSelection, video: bool, fps: float,
+         workers: int) -> float:
+    """Every selected frame of every recording: decoded ahead in one thread, segmented in ``workers``, overlays
+    encoded in another."""
     t_all = time.perf_counter()
     with _staged(out / "needle.csv").open("w", newline="") as f:
         table = csv.DictWriter(f, fieldnames=FIELDS, restval="")
@@ -119,16 +129,15 @@ def _run(recs: Sequence[Recording], seg, spacing: tuple[float, float], needle_cf
             sink = OverlaySink(_staged(out / f"overlay_{rec.path.stem}.mp4"), fps, str(rec.path)) if video else None
             writer = BackgroundWriter(sink.write) if sink is not None else None
             try:
-                for fr in frames:
+                for fr, pred in seg.predict_stream(frames, lambda fr: fr.image, workers):
                     t0 = time.perf_counter()
-                    pred = seg.predict(fr.image)
                     needle = find_needle(pred.mask, spacing, needle_cfg)
                     st = mon.update(needle=needle)
                     row = {"recording": rec.path.name, "frame": fr.index, "time_s": fr.time_s,
                            "found": int(needle is not None), "visible_length_mm": st.length_mm,
                            "reference_mm": st.reference_mm, "deviation": st.deviation,
                            "misaligned": int(st.misaligned), "net_ms": pred.net_ms,
-                           "pipeline_ms": 1000 * (time.perf_counter() - t0)}
+                           "pipeline_ms": pred.pre_ms + pred.net_ms + pred.post_ms + 1000 * (time.perf_counter() - t0)}
                     if needle is not None:
                         row.update(tip_row=needle.tip[0], tip_col=needle.tip[1], tip_x_mm=needle.tip[1] * spacing[1],
                                    tip_z_mm=needle.tip[0] * spacing[0], angle_deg=needle.angle_deg)

@@ -43,7 +43,9 @@ BARE = textwrap.dedent('''
     extra = {"decoder_channels": list(g["decoder_channels"])} if g.get("decoder_channels") else {}
     net = smp.create_model(g["arch"], encoder_name=g["encoder"], encoder_weights=None, in_channels=1, classes=1,
                            encoder_depth=int(g.get("encoder_depth", 5)), **extra)
-    net.load_state_dict({k[10:]: v for k, v in c["state_dict"].items() if k.startswith("generator.")})
+    state = {k[10:]: v for k, v in c["state_dict"].items() if k.startswith("generator.")}
+    res = torch.nn.Module.load_state_dict(net, state, strict=False)  # smp keeps the stages a shallow encoder never runs
+    assert not res.unexpected_keys and all(k.startswith("encoder.layer") for k in res.missing_keys), res
     net.eval()
     size = c["hyper_parameters"]["preprocess"]["image_size"]
     cap = cv2.VideoCapture(video)

@@ -291,3 +291,53 @@ def test_predict_with_an_export_loads_no_torch(exports, sim_dataset, tmp_path):
         assert "LOADED []" in proc.stdout, proc.stdout[-500:]
         rows = list(csv.DictReader((out / "needle.csv").open()))
         assert len(rows) == len(list((sim_dataset / "images").glob("*.png"))) and (out / "length.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("fmt", ["checkpoint", "onnx", "openvino"])
+def test_predict_stream_with_several_workers_equals_one_frame_at_a_time(exports, fmt):
+    """predict.py's workers: frames segmented at once in threads (OpenVINO with a stream and an infer request per
+    worker) come back in order and equal to serial predictions (the same network: bit for bit)."""
+    ckpt, paths = exports
+    seg = (Segmenter.from_checkpoint(ckpt) if fmt == "checkpoint" else Segmenter.from_model(paths[fmt], streams=3))
+    frames = sample_frames((120, 130), n=9, seed=5)
+    serial = [seg.predict(img) for img in frames]
+    stream = list(seg.predict_stream(enumerate(frames), lambda item: item[1], workers=3))
+    assert [i for (i, _), _ in stream] == list(range(9))
+    for a, (_, b) in zip(serial, stream):
+        assert np.array_equal(a.prob, b.prob) and np.array_equal(a.mask, b.mask)
+    assert len({float(p.prob.mean()) for p in serial}) == 9  # nine different frames, not one answer nine times
+
+
+def test_predict_stream_raises_a_frames_error_after_the_frames_before_it(exports):
+    ckpt, paths = exports
+    seg = Segmenter.from_model(paths["onnx"])
+    frames = sample_frames((120, 130), n=4, seed=5)
+    frames[2] = np.zeros((0, 130), np.uint8)  # an empty frame: the letterbox refuses it
+    got = []
+    with pytest.raises(Exception):
+        for i, _ in seg.predict_stream(range(4), lambda i: frames[i], workers=2):
+            got.append(i)
+    assert got == [0, 1]
+
+
+def test_the_predict_verb_runs_with_several_workers_as_with_one(exports, sim_dataset, tmp_path):
+    """The whole verb: needle.csv is the same row for row (timing columns aside) with workers=1 and workers=3."""
+    _, paths = exports
+    tables = {}
+    for w in (1, 3):
+        out = tmp_path / f"w{w}"
+        proc = subprocess.run([sys.executable, "scripts/predict.py", f"model={paths['openvino']}",
+                               f"src={sim_dataset / 'images'}", "format=folder", "pixel_spacing_mm=[0.1,0.1]",
+                               f"workers={w}", f"paths.output_dir={out}"], cwd=ROOT, capture_output=True, text=True,
+                              env=ENV, check=False)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        rows = list(csv.DictReader((out / "needle.csv").open()))
+        tables[w] = [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in rows]
+        assert json.loads((out / "summary.json").read_text())["workers"] == w
+    assert tables[1] == tables[3] and len(tables[1]) == len(list((sim_dataset / "images").glob("*.png")))
+    bad = subprocess.run([sys.executable, "scripts/predict.py", f"model={paths['openvino']}", f"src={sim_dataset / 'images'}",
+                          "format=folder", "pixel_spacing_mm=[0.1,0.1]", "workers=0", f"paths.output_dir={tmp_path / 'w0'}"],
+                         cwd=ROOT, capture_output=True, text=True, env=ENV, check=False)
+    assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
+        "error: workers=0: must be an integer >= 1 (frames segmented at once)"], bad.stderr[-1000:]
+    assert not (tmp_path / "w0" / "needle.csv").exists()

@@ -382,3 +382,40 @@ def test_one_iou_for_validation_evaluation_and_export_agreement():
     one = empty.copy()
     one[2:4, 2:6] = True
     assert mask_iou(one, empty) == 0.0 and mask_iou(one, one) == 1.0
+
+
+@pytest.mark.parametrize("arch", ["unet", "attention_unet", "unetplusplus"])
+def test_a_shallow_encoder_keeps_no_stage_it_never_runs(arch, tmp_path):
+    """resnet18 at encoder_depth=4 (the quickstart): smp kept the fifth stage (8.4 M of 11.2 M weights) that its
+    forward skips; the generator drops it, computes what smp's full model computes, and still loads a checkpoint
+    written with those weights (before the pruning)."""
+    import segmentation_models_pytorch as smp
+
+    from advseg.inference import Segmenter
+
+    torch.manual_seed(0)
+    spec = dict(arch=arch, encoder="resnet18", encoder_depth=4, decoder_channels=[32, 16, 8, 8])
+    g = build_generator(**spec).eval()
+    keys = list(g.state_dict())
+    assert g.advseg_pruned == ("encoder.layer4.",) and not any(k.startswith("encoder.layer4.") for k in keys)
+    assert any(k.startswith("encoder.layer3.") for k in keys)
+    full = (AttentionUnet if arch == "attention_unet" else lambda **kw: smp.create_model(arch=arch, **kw))(
+        encoder_name="resnet18", encoder_weights=None, in_channels=1, classes=1, encoder_depth=4,
+        decoder_channels=[32, 16, 8, 8]).eval()
+    n_full, n_own = (sum(p.numel() for p in m.parameters()) for m in (full, g))
+    assert n_full - n_own == sum(p.numel() for p in full.encoder.layer4.parameters()) > 8_000_000
+    missing = torch.nn.Module.load_state_dict(full, g.state_dict(), strict=False).missing_keys
+    assert missing and all(k.startswith("encoder.layer4.") for k in missing)
+    x = torch.rand(2, 1, 64, 64)
+    with torch.no_grad():
+        assert torch.equal(g(x), full(x))
+    # a checkpoint holding the fifth stage (written before the pruning) loads, with the same outputs
+    ckpt = tmp_path / "old.ckpt"
+    torch.save({"hyper_parameters": {"generator": spec, "preprocess": {"image_size": [64, 64], "multiple": 32}},
+                "state_dict": {f"generator.{k}": v for k, v in full.state_dict().items()}}, ckpt)
+    frame = (np.random.default_rng(0).random((64, 64)) * 255).astype(np.uint8)
+    seg = Segmenter.from_checkpoint(ckpt)
+    with torch.no_grad():
+        ref = torch.sigmoid(full(torch.from_numpy(seg.prepare(frame)[0]))).numpy()[0, 0]
+    assert np.allclose(seg.predict(frame).prob, ref, atol=1e-6)
+    assert build_generator(arch="unet", encoder="resnet18").advseg_pruned == ()  # five stages: every one runs

@@ -360,7 +360,7 @@ def test_predict_bench_bare_script_builds_the_checkpoints_encoder_depth(tmp_path
     from advseg.models import build_generator
 
     bench = bench_script("bench_predict")
-    spec = {"arch": "unet", "encoder": "mobilenet_v2", "encoder_depth": 4, "decoder_channels": [32, 16, 8, 8]}
+    spec = {"arch": "unet", "encoder": "resnet18", "encoder_depth": 4, "decoder_channels": [32, 16, 8, 8]}
     net = build_generator(**spec).eval()
     ckpt = tmp_path / "d4.ckpt"
     torch.save({"hyper_parameters": {"generator": spec, "preprocess": {"image_size": [64, 64]}},

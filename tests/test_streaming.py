@@ -68,3 +68,21 @@ def test_writer_error_reaches_the_caller():
             w.submit(i)
             time.sleep(0.002)
         w.close()
+
+
+def test_overlay_blends_the_mask_as_over_the_whole_frame():
+    """The overlay blends only the mask's bounding box: pixel for pixel the whole-frame formula's result."""
+    import numpy as np
+
+    from advseg.prediction import overlay
+
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, (90, 120), dtype=np.uint8)
+    mask = np.zeros((90, 120), bool)
+    mask[20:31, 40:47] = rng.random((11, 7)) > 0.3
+    mask[70, 100] = True
+    ref = np.repeat(image[..., None], 3, axis=2)
+    ref[mask] = (0.5 * ref[mask] + np.array([0, 0, 127])).astype(np.uint8)
+    got = overlay(image, mask, None, False)
+    assert np.array_equal(got, ref) and (got != np.repeat(image[..., None], 3, axis=2)).any()
+    assert np.array_equal(overlay(image, np.zeros_like(mask), None, False), np.repeat(image[..., None], 3, axis=2))

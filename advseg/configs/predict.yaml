@@ -17,6 +17,9 @@ start_s: null
 end_s: null
 video: true                # write overlay_<recording>.mp4
 fps: 10
+# Frames segmented at once, each in a thread (an OpenVINO export runs one CPU stream per worker): the network overlaps
+# the pre- and post-processing of the frame beside it; rows, monitor and overlays stay in frame order (benchmarks/predict.md)
+workers: 2
 overwrite: false
 
 hydra:

@@ -42,6 +42,11 @@ class CropBox:
         return d
 
     @property
+    def is_whole(self) -> bool:
+        """The box is the whole frame (cropping and uncropping change nothing)."""
+        return self.top == 0 and self.left == 0 and (self.height, self.width) == tuple(self.full_shape)
+
+    @property
     def slices(self) -> tuple[slice, slice]:
         return slice(self.top, self.top + self.height), slice(self.left, self.left + self.width)
 

@@ -109,10 +109,39 @@ def build_generator(
         raise
     if encoder_weights not in (None, "imagenet"):
         load_encoder_weights(model, encoder_weights)
+    model.advseg_pruned = prune_unused_stages(model.encoder, in_channels, encoder_depth, "encoder.")
     if init:
         load_generator_init(model, init)
     model.advseg_arch = name
     return model
+
+
+def prune_unused_stages(encoder: nn.Module, in_channels: int, depth: int, prefix: str = "") -> tuple[str, ...]:
+    """Delete the encoder's stages that a ``depth``-stage forward never runs; returns their state-dict prefixes.
+
+    smp keeps every stage of a shallower encoder: resnet18 at depth 4 carried its fifth stage's 8.4 M unused
+    weights (of 11.2 M) in every checkpoint and model summary."""
+    if depth >= 5:
+        return ()
+    ran: set[str] = set()
+    hooks = [child.register_forward_hook(lambda *_, n=n: ran.add(n)) for n, child in encoder.named_children()]
+    try:
+        with torch.no_grad():
+            encoder(torch.zeros(1, in_channels, 64, 64))
+    finally:
+        for h in hooks:
+            h.remove()
+    unused = [n for n, child in encoder.named_children() if n not in ran and any(True for _ in child.parameters())]
+    for n in unused:
+        delattr(encoder, n)
+    return tuple(f"{prefix}{n}." for n in unused)
+
+
+def without_pruned(model: nn.Module, state: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``state`` less the weights of stages :func:`prune_unused_stages` removed from ``model`` (checkpoints
+    written before the pruning hold them); ``prefix``: the generator's own prefix in ``state``."""
+    dead = tuple(prefix + p for p in getattr(model, "advseg_pruned", ()))
+    return {k: v for k, v in state.items() if not k.startswith(dead)} if dead else state
 
 
 def imagenet_source(encoder: str) -> dict[str, str] | None:
@@ -150,7 +179,7 @@ def load_generator_init(model: nn.Module, path: str | Path) -> None:
     gen = {k[len("generator."):]: v for k, v in state.items() if k.startswith("generator.")}
     if not gen:
         raise CheckpointError(f"generator.init={path}: holds no generator weights")
-    load_state_into(model, gen, "generator.init", path)
+    load_state_into(model, without_pruned(model, gen), "generator.init", path)
 
 
 def load_encoder_weights(model: nn.Module, path: str | Path) -> None:

@@ -30,6 +30,7 @@ from ..checkpoint import load_checkpoint, load_state_into
 from ..losses import SegmentationLoss, discriminator_loss, generator_adversarial_loss
 from ..metrics.pixel import MaskStats
 from ..models import Discriminator, build_generator
+from ..models.generators import without_pruned
 from .errors import NonFiniteLossError
 from .interrupt import last_checkpoint
 from .lookalike import LookalikeHead
@@ -315,6 +316,9 @@ class AdvSegModule(pl.LightningModule):
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         state = checkpoint.setdefault("state_dict", {})
+        kept = without_pruned(self.generator, state, "generator.")
+        for k in set(state) - set(kept):  # unused encoder stages of a checkpoint written before they were pruned
+            del state[k]
         for k, v in self.seg_loss.state_dict(prefix="seg_loss.").items():
             state.setdefault(k, v)
         rng = checkpoint.get("advseg_rng")
@@ -338,6 +342,7 @@ def load_generator_weights(module: nn.Module, path: str) -> dict[str, Any]:
               and (k not in own or tuple(own[k].shape) != tuple(v.shape))]
     if reinit:
         state = {k: v for k, v in state.items() if not k.startswith("discriminator.")}
+    state = without_pruned(module.generator, state, "generator.")
     missing, unexpected = load_state_into(module, state, "init_ckpt", path, strict=False)
     gen_missing = [k for k in missing if k.startswith("generator.")]
     if gen_missing:
