@@ -405,8 +405,17 @@ def main() -> None:
                 row[name]["n_frames"] = s["n_frames"]
             per_seed.append(row)
             print(json.dumps({"recipe": recipe, **row}), flush=True)
-        results["recipes"][recipe] = per_seed
+        results["recipes"][recipe] = merged_seeds(per_seed, (old or {}).get("recipes", {}).get(recipe, []), previous,
+                                                  recipe) if args.merge else per_seed
         write_markdown(results, args.out)
+
+
+def merged_seeds(rows: list[dict], old_rows: list[dict], previous: dict, recipe: str) -> list[dict]:
+    """``rows`` of this run and, for ``--merge``, the recipe's earlier rows of the seeds it did not run (each
+    with its own commit and CPU), by seed: running seeds 1 and 2 of a recipe keeps its seed 0."""
+    ran = {r["seed"] for r in rows}
+    kept = [previous[(recipe, r["seed"])] for r in old_rows if r["seed"] not in ran]
+    return sorted(kept + rows, key=lambda r: r["seed"])
 
 
 def _short(commit: str | None) -> str:

@@ -374,6 +374,18 @@ def test_predict_bench_bare_script_builds_the_checkpoints_encoder_depth(tmp_path
     assert proc.stdout.split()[-1] == "2"
 
 
+def test_domain_merge_of_some_seeds_keeps_the_recipes_other_seeds():
+    """``--recipes r --seeds 1 2 --merge`` adds seeds 1 and 2 to r's seed 0 (it dropped seed 0 before), each earlier
+    row with its own commit."""
+    bench = bench_script("bench_domain")
+    old = [{"seed": 0, "x": 0.5}, {"seed": 1, "x": 0.1}]
+    previous = {("r", r["seed"]): {"commit": "abc", **r} for r in old}
+    rows = [{"seed": 2, "x": 0.3, "commit": "new"}, {"seed": 1, "x": 0.2, "commit": "new"}]
+    merged = bench.merged_seeds(rows, old, previous, "r")
+    assert [(r["seed"], r["x"], r["commit"]) for r in merged] == [(0, 0.5, "abc"), (1, 0.2, "new"), (2, 0.3, "new")]
+    assert bench.merged_seeds(rows, [], {}, "r") == sorted(rows, key=lambda r: r["seed"])
+
+
 def test_domain_header_names_every_seed_with_a_row():
     """A --merge run of one seed keeps the other recipes' three: the header lists the seeds of all rows."""
     bench = bench_script("bench_domain")
