@@ -161,6 +161,9 @@ def agreement(ckpt: Path, model: Path, video: Path, every: int = 4) -> dict:
             "max_prob_diff": float(np.max(diffs))}
 
 
+ONE_WORKER = "@workers=1"  # the row key of a backend's workers=1 run
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ckpt", type=Path)
@@ -170,6 +173,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--backends", default="checkpoint,onnx,onnx-int8,openvino,openvino-fp16")
+    ap.add_argument("--one-worker", default="openvino",
+                    help="backends timed with workers=1 too, beside predict.py's default (workers=2)")
     ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_predict")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
     args = ap.parse_args()
@@ -197,16 +202,19 @@ def main() -> None:
             refused[b] = str(e).split("error: ")[-1].strip().splitlines()[0]
     backends = [b for b in backends if b in models]
     agree = {b: agreement(ckpt, m, video) for b, m in models.items() if b != "checkpoint"}
-    results: dict[str, list] = {b: [] for b in backends} | {"bare": []}
+    runs = [(b, None) for b in backends] + [(b, 1) for b in args.one_worker.split(",") if b in models]
+    rowkey = {(b, w): b if w is None else f"{b}{ONE_WORKER}" for b, w in runs}
+    results: dict[str, list] = {rowkey[r]: [] for r in runs} | {"bare": []}
     for _ in range(args.repeats):  # interleaved, so drift hits every row alike
-        for b, m in models.items():
-            out = args.work / f"pred_{b}"
+        for b, w in runs:
+            out = args.work / f"pred_{rowkey[b, w]}"
             key = "ckpt_path" if b == "checkpoint" else "model"
-            wall, _ = timed([sys.executable, "scripts/predict.py", f"{key}={m}", f"src={video}", "format=video",
+            wall, _ = timed([sys.executable, "scripts/predict.py", f"{key}={models[b]}", f"src={video}", "format=video",
                              f"pixel_spacing_mm=[{spacing[0]},{spacing[1]}]", f"paths.output_dir={out}",
-                             "overwrite=true"], env)
+                             "overwrite=true", *([f"workers={w}"] if w else [])], env)
             summ = json.loads((out / "summary.json").read_text())
-            results[b].append({"wall_s": wall, "frames_s": summ["wall_s"], "n": summ["n_frames"]})
+            results[rowkey[b, w]].append({"wall_s": wall, "frames_s": summ["wall_s"], "n": summ["n_frames"],
+                                          "workers": summ.get("workers")})
         wall, stdout = timed([sys.executable, str(args.work / "bare.py"), str(ckpt), str(video), str(args.work),
                               str(args.threads)], env)
         line = [ln for ln in stdout.splitlines() if ln.startswith("FRAMES_S")][0].split()
@@ -225,13 +233,15 @@ def main() -> None:
               "openvino": "`predict.py model=` OpenVINO export (fp32)",
               "openvino-fp16": "`predict.py model=` OpenVINO export, `fp16=true`",
               "bare": "bare OpenCV + PyTorch script"}
+    labels.update({k + ONE_WORKER: labels[k] + ", `workers=1`" for k in backends})
     rows = []
-    for k in [*backends, "bare"]:
+    for k in [*results]:
         a = med[k]
-        ag = agree.get(k)
+        base = k.removesuffix(ONE_WORKER)
+        ag = agree.get(base)
         rows.append([labels[k], f"{n / a['frames_s']:.1f}", f"{1000 * a['frames_s'] / n:.1f}", f"{a['wall_s']:.2f}",
                      f"{n / a['wall_s']:.1f}", f"{ag['mean_iou']:.4f} (min {ag['min_iou']:.3f})" if ag else "reference"
-                     if k == "checkpoint" else "n/a"])
+                     if base == "checkpoint" else "n/a"])
     hw = report["hardware"]
     lines = [
         "# predict.py end to end on a recording", "",
@@ -240,8 +250,9 @@ def main() -> None:
         "",
         f"Recording: {what}, {n} frames at {shape[1]} x {shape[0]} px (H.264); checkpoint `{ckpt}` (U-Net/resnet18 at "
         "128 x 128, the quickstart architecture). Every command decodes, segments, fits the needle and writes a CSV "
-        "row and an overlay frame per frame (predict.py also runs the misalignment monitor, decodes one frame ahead "
-        f"and encodes the overlay in a second thread); median of {args.repeats} interleaved runs. Agreement: mask IoU "
+        "row and an overlay frame per frame (predict.py also runs the misalignment monitor, decodes ahead in a thread, "
+        "segments two frames at once in two threads (`workers=2`, its default; `workers=1` rows: one at a time) and "
+        f"encodes the overlay in another thread); median of {args.repeats} interleaved runs. Agreement: mask IoU "
         f"against the checkpoint on every 4th frame ({agree[next(iter(agree))]['frames'] if agree else 0} frames).", "",
         *md_table(["command", "frames/s (frame loop)", "ms / frame", "whole command (s)", "frames/s (whole command)",
                    "mask agreement with the checkpoint"], rows), "",
