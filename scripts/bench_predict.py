@@ -207,7 +207,7 @@ def main() -> None:
     results: dict[str, list] = {rowkey[r]: [] for r in runs} | {"bare": []}
     for _ in range(args.repeats):  # interleaved, so drift hits every row alike
         for b, w in runs:
-            out = args.work / f"pred_{rowkey[b, w]}"
+            out = args.work / (f"pred_{b}" if w is None else f"pred_{b}_workers{w}")  # no '=' in a Hydra override
             key = "ckpt_path" if b == "checkpoint" else "model"
             wall, _ = timed([sys.executable, "scripts/predict.py", f"{key}={models[b]}", f"src={video}", "format=video",
                              f"pixel_spacing_mm=[{spacing[0]},{spacing[1]}]", f"paths.output_dir={out}",
