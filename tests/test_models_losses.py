@@ -419,3 +419,23 @@ def test_a_shallow_encoder_keeps_no_stage_it_never_runs(arch, tmp_path):
         ref = torch.sigmoid(full(torch.from_numpy(seg.prepare(frame)[0]))).numpy()[0, 0]
     assert np.allclose(seg.predict(frame).prob, ref, atol=1e-6)
     assert build_generator(arch="unet", encoder="resnet18").advseg_pruned == ()  # five stages: every one runs
+
+
+def test_a_resumed_checkpoint_with_the_unused_stage_loads_into_the_pruned_module():
+    """Lightning's resume: on_load_checkpoint drops the fifth stage a checkpoint written before the pruning holds,
+    so the strict state-dict load that follows fits the module."""
+    import segmentation_models_pytorch as smp
+    from conftest import compose_cfg
+
+    from advseg.training.run import build_module
+
+    module = build_module(compose_cfg("train", ["experiment=quickstart"]), (128, 128))
+    full = smp.create_model(arch="unet", encoder_name="resnet18", encoder_weights=None, in_channels=1, classes=1,
+                            encoder_depth=4, decoder_channels=[32, 16, 8, 8])
+    state = {f"generator.{k}": v for k, v in full.state_dict().items()}
+    state.update({k: v for k, v in module.state_dict().items() if not k.startswith("generator.")})
+    checkpoint = {"state_dict": dict(state)}
+    module.on_load_checkpoint(checkpoint)
+    assert not any(k.startswith("generator.encoder.layer4.") for k in checkpoint["state_dict"])
+    module.load_state_dict(checkpoint["state_dict"], strict=True)
+    assert torch.equal(module.generator.encoder.conv1.weight, full.encoder.conv1.weight)
