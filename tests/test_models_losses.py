@@ -439,3 +439,20 @@ def test_a_resumed_checkpoint_with_the_unused_stage_loads_into_the_pruned_module
     assert not any(k.startswith("generator.encoder.layer4.") for k in checkpoint["state_dict"])
     module.load_state_dict(checkpoint["state_dict"], strict=True)
     assert torch.equal(module.generator.encoder.conv1.weight, full.encoder.conv1.weight)
+
+
+@pytest.mark.parametrize("encoder", ["mobilenet_v2", "efficientnet-b0"])
+def test_an_encoder_that_runs_slices_of_its_stages_keeps_them(encoder):
+    """mobilenet_v2's encoder runs slices of ``features``, never ``features`` itself: nothing it runs is dropped."""
+    import segmentation_models_pytorch as smp
+
+    torch.manual_seed(0)
+    g = build_generator("unet", encoder, encoder_depth=4, decoder_channels=[32, 16, 8, 8]).eval()
+    torch.manual_seed(0)
+    full = smp.create_model(arch="unet", encoder_name=encoder, encoder_weights=None, in_channels=1, classes=1,
+                            encoder_depth=4, decoder_channels=[32, 16, 8, 8]).eval()
+    missing = torch.nn.Module.load_state_dict(full, g.state_dict(), strict=False).missing_keys
+    assert all(k.startswith("encoder.") for k in missing)
+    x = torch.rand(1, 1, 64, 64)
+    with torch.no_grad():
+        assert torch.equal(g(x), full(x))

@@ -123,15 +123,18 @@ def prune_unused_stages(encoder: nn.Module, in_channels: int, depth: int, prefix
     weights (of 11.2 M) in every checkpoint and model summary."""
     if depth >= 5:
         return ()
+    # A stage counts as run when it or any module inside it ran: mobilenet_v2's encoder calls slices of its
+    # ``features``, never ``features`` itself.
     ran: set[str] = set()
-    hooks = [child.register_forward_hook(lambda *_, n=n: ran.add(n)) for n, child in encoder.named_children()]
+    hooks = [m.register_forward_hook(lambda *_, n=n: ran.add(n)) for n, m in encoder.named_modules() if n]
     try:
         with torch.no_grad():
             encoder(torch.zeros(1, in_channels, 64, 64))
     finally:
         for h in hooks:
             h.remove()
-    unused = [n for n, child in encoder.named_children() if n not in ran and any(True for _ in child.parameters())]
+    used = {n.split(".")[0] for n in ran}
+    unused = [n for n, child in encoder.named_children() if n not in used and any(True for _ in child.parameters())]
     for n in unused:
         delattr(encoder, n)
     return tuple(f"{prefix}{n}." for n in unused)
