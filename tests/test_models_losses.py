@@ -395,13 +395,18 @@ def test_a_shallow_encoder_keeps_no_stage_it_never_runs(arch, tmp_path):
 
     torch.manual_seed(0)
     spec = dict(arch=arch, encoder="resnet18", encoder_depth=4, decoder_channels=[32, 16, 8, 8])
-    g = build_generator(**spec).eval()
+    g = build_generator(**spec)
+    assert g.training  # the probe forward leaves the mode as it was
+    g.eval()
     keys = list(g.state_dict())
     assert g.advseg_pruned == ("encoder.layer4.",) and not any(k.startswith("encoder.layer4.") for k in keys)
     assert any(k.startswith("encoder.layer3.") for k in keys)
+    torch.manual_seed(0)
     full = (AttentionUnet if arch == "attention_unet" else lambda **kw: smp.create_model(arch=arch, **kw))(
         encoder_name="resnet18", encoder_weights=None, in_channels=1, classes=1, encoder_depth=4,
         decoder_channels=[32, 16, 8, 8]).eval()
+    ref = full.state_dict()
+    assert all(torch.equal(v, ref[k]) for k, v in g.state_dict().items())  # same init, BN statistics untouched
     n_full, n_own = (sum(p.numel() for p in m.parameters()) for m in (full, g))
     assert n_full - n_own == sum(p.numel() for p in full.encoder.layer4.parameters()) > 8_000_000
     missing = torch.nn.Module.load_state_dict(full, g.state_dict(), strict=False).missing_keys
@@ -451,7 +456,9 @@ def test_an_encoder_that_runs_slices_of_its_stages_keeps_them(encoder):
     torch.manual_seed(0)
     full = smp.create_model(arch="unet", encoder_name=encoder, encoder_weights=None, in_channels=1, classes=1,
                             encoder_depth=4, decoder_channels=[32, 16, 8, 8]).eval()
-    missing = torch.nn.Module.load_state_dict(full, g.state_dict(), strict=False).missing_keys
+    own, ref = g.state_dict(), full.state_dict()
+    assert all(torch.equal(v, ref[k]) for k, v in own.items())  # same initial weights and untouched BN statistics
+    missing = torch.nn.Module.load_state_dict(full, own, strict=False).missing_keys
     assert all(k.startswith("encoder.") for k in missing)
     x = torch.rand(1, 1, 64, 64)
     with torch.no_grad():

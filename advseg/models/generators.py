@@ -127,10 +127,13 @@ def prune_unused_stages(encoder: nn.Module, in_channels: int, depth: int, prefix
     # ``features``, never ``features`` itself.
     ran: set[str] = set()
     hooks = [m.register_forward_hook(lambda *_, n=n: ran.add(n)) for n, m in encoder.named_modules() if n]
+    training = encoder.training
+    encoder.eval()  # in train mode the probe would move the batch-norm running statistics
     try:
         with torch.no_grad():
             encoder(torch.zeros(1, in_channels, 64, 64))
     finally:
+        encoder.train(training)
         for h in hooks:
             h.remove()
     used = {n.split(".")[0] for n in ran}
