@@ -173,8 +173,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--backends", default="checkpoint,onnx,onnx-int8,openvino,openvino-fp16")
-    ap.add_argument("--one-worker", default="openvino",
-                    help="backends timed with workers=1 too, beside predict.py's default (workers=2)")
+    ap.add_argument("--one-worker", default="",
+                    help="backends timed with workers=1 too, beside predict.py's default workers (comma list)")
     ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_predict")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
     args = ap.parse_args()
@@ -251,7 +251,7 @@ def main() -> None:
         f"Recording: {what}, {n} frames at {shape[1]} x {shape[0]} px (H.264); checkpoint `{ckpt}` (U-Net/resnet18 at "
         "128 x 128, the quickstart architecture). Every command decodes, segments, fits the needle and writes a CSV "
         "row and an overlay frame per frame (predict.py also runs the misalignment monitor, decodes ahead in a thread, "
-        "segments two frames at once in two threads (`workers=2`, its default; `workers=1` rows: one at a time) and "
+        "segments `workers` frames at once (its default; `workers=1` rows: one at a time) and "
         f"encodes the overlay in another thread); median of {args.repeats} interleaved runs. Agreement: mask IoU "
         f"against the checkpoint on every 4th frame ({agree[next(iter(agree))]['frames'] if agree else 0} frames).", "",
         *md_table(["command", "frames/s (frame loop)", "ms / frame", "whole command (s)", "frames/s (whole command)",

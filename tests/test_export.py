@@ -293,10 +293,10 @@ def test_predict_with_an_export_loads_no_torch(exports, sim_dataset, tmp_path):
         assert len(rows) == len(list((sim_dataset / "images").glob("*.png"))) and (out / "length.png").stat().st_size > 0
 
 
-@pytest.mark.parametrize("fmt", ["checkpoint", "onnx", "openvino"])
+@pytest.mark.parametrize("fmt", ["checkpoint", "onnx"])
 def test_predict_stream_with_several_workers_equals_one_frame_at_a_time(exports, fmt):
-    """predict.py's workers: frames segmented at once in threads (OpenVINO with a stream and an infer request per
-    worker) come back in order and equal to serial predictions (the same network: bit for bit)."""
+    """predict.py's workers: frames segmented at once in threads come back in order and equal to serial
+    predictions (the same network: bit for bit)."""
     ckpt, paths = exports
     seg = (Segmenter.from_checkpoint(ckpt) if fmt == "checkpoint" else Segmenter.from_model(paths[fmt], streams=3))
     frames = sample_frames((120, 130), n=9, seed=5)
@@ -326,10 +326,10 @@ def test_the_predict_verb_runs_with_several_workers_as_with_one(exports, sim_dat
     tables = {}
     for w in (1, 3):
         out = tmp_path / f"w{w}"
-        proc = subprocess.run([sys.executable, "scripts/predict.py", f"model={paths['openvino']}",
+        proc = subprocess.run([sys.executable, "scripts/predict.py", f"model={paths['onnx']}",
                                f"src={sim_dataset / 'images'}", "format=folder", "pixel_spacing_mm=[0.1,0.1]",
                                f"workers={w}", f"paths.output_dir={out}"], cwd=ROOT, capture_output=True, text=True,
-                              env=ENV, check=False)
+                              env=ENV, check=False, timeout=300)
         assert proc.returncode == 0, proc.stderr[-2000:]
         rows = list(csv.DictReader((out / "needle.csv").open()))
         tables[w] = [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in rows]
@@ -341,3 +341,8 @@ def test_the_predict_verb_runs_with_several_workers_as_with_one(exports, sim_dat
     assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
         "error: workers=0: must be an integer >= 1 (frames segmented at once)"], bad.stderr[-1000:]
     assert not (tmp_path / "w0" / "needle.csv").exists()
+    ov = subprocess.run([sys.executable, "scripts/predict.py", f"model={paths['openvino']}", f"src={sim_dataset / 'images'}",
+                         "format=folder", "pixel_spacing_mm=[0.1,0.1]", "workers=2", f"paths.output_dir={tmp_path / 'ov'}"],
+                        cwd=ROOT, capture_output=True, text=True, env=ENV, check=False, timeout=300)
+    assert ov.returncode == 2 and len(ov.stderr.strip().splitlines()) == 1 and "workers=2" in ov.stderr, ov.stderr[-1000:]
+    assert not (tmp_path / "ov" / "needle.csv").exists()

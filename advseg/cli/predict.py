@@ -33,6 +33,9 @@ def predict(cfg: DictConfig) -> dict:
     recs = [open_recording(p, kind) for p in find_recordings(cfg.src, kind)]
     spacing = recording_spacing(to_plain(cfg.get("pixel_spacing_mm")), recs)
     seg = options.build(streams=workers)
+    if workers > 1 and seg.network is not None and seg.network.format == "openvino":
+        raise ValueError(f"workers={workers}: an OpenVINO export runs one frame at a time (with several threads it "
+                         "deadlocked in testing); use workers=1, or an ONNX export or the checkpoint")
     sel = FrameSelection(int(cfg.stride), cfg.get("start_s"), cfg.get("end_s"))
     if options.adapt == "bn":  # the recordings' own statistics: frames spread over all of them, decoded once more
         seg.adapt_batchnorm(spread_stream((fr.image for rec in recs for fr in rec.frames()

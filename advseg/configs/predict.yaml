@@ -17,9 +17,10 @@ start_s: null
 end_s: null
 video: true                # write overlay_<recording>.mp4
 fps: 10
-# Frames segmented at once, each in a thread (an OpenVINO export runs one CPU stream per worker): the network overlaps
-# the pre- and post-processing of the frame beside it; rows, monitor and overlays stay in frame order (benchmarks/predict.md)
-workers: 2
+# Frames segmented at once, each in a thread (rows, monitor and overlays stay in frame order): 2 ran 15-31 % faster in
+# the frame loop on 2 cores (benchmarks/predict.md), but with an OpenVINO export it deadlocked once in four test runs
+# (cause not found), so that is refused and the default is 1
+workers: 1
 overwrite: false
 
 hydra:
