@@ -53,16 +53,28 @@ def export_sidecar(path: str | Path) -> Path | None:
     return path if path.suffix == ".json" else path.parent / "model.json"
 
 
+def export_format(path: str | Path | None) -> str | None:
+    """The ``format`` an export's ``model.json`` names, read without loading the model; None for a checkpoint
+    or a description that does not parse (:meth:`Segmenter.from_model` names what is wrong with it)."""
+    sidecar = export_sidecar(path) if path else None
+    if sidecar is None or not sidecar.is_file():
+        return None
+    try:
+        fmt = json.loads(sidecar.read_text()).get("format")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return fmt if isinstance(fmt, str) else None
+
+
 class ExportedNetwork:
     """An exported generator (ONNX Runtime, OpenVINO or TorchScript) behind one ``__call__``."""
 
     def __init__(self, path: Path, fmt: str, threads: int | None = None, trust_torchscript: bool = False,
-                 low_precision: bool = False, streams: int = 1):
+                 low_precision: bool = False):
         """``low_precision`` (an ``fp16=true`` OpenVINO export): let OpenVINO compute in fp16/bf16 where the CPU
         can; otherwise it computes in fp32 (its CPU default is bf16 on CPUs with AVX-512 BF16 or AMX, which
-        moves probabilities by up to 0.05). ``streams``: OpenVINO's CPU streams, each running one call at a time
-        on its share of the threads (for calls from several threads, :meth:`Segmenter.predict_stream`). Calls are
-        thread-safe for every format: OpenVINO gets one infer request per calling thread."""
+        moves probabilities by up to 0.05). Calls are thread-safe for every format: OpenVINO gets one infer request
+        per calling thread."""
         self.path, self.format = path, fmt
         self._local = threading.local()
         if fmt == "torchscript" and not trust_torchscript:
@@ -87,10 +99,8 @@ class ExportedNetwork:
                     core.set_property("CPU", {"INFERENCE_NUM_THREADS": int(threads)})
                 model = core.read_model(str(path))
                 self.input_shape = tuple(int(d) for d in model.inputs[0].get_partial_shape()[-2:].to_shape())
-                props = {"INFERENCE_PRECISION_HINT": "f16" if low_precision else "f32"}
-                if streams > 1:
-                    props["NUM_STREAMS"] = int(streams)
-                self._compiled = core.compile_model(model, "CPU", props)
+                self._compiled = core.compile_model(
+                    model, "CPU", {"INFERENCE_PRECISION_HINT": "f16" if low_precision else "f32"})
             elif fmt == "torchscript":
                 import torch
 
@@ -172,13 +182,12 @@ class SegmenterOptions:
             raise ValueError(f"adapt={self.adapt}: adaptation is applied by eval.py and predict.py only")
         return self
 
-    def build(self, threads: int | None = None, streams: int = 1) -> "Segmenter":
-        """The segmenter; ``streams``: calls an export runs at once (OpenVINO streams, for :meth:`Segmenter.predict_stream`)."""
+    def build(self, threads: int | None = None) -> "Segmenter":
+        """The segmenter these options name."""
         kw = dict(device=self.device, threshold=self.threshold, crop=self.crop, tta=self.tta)
         if self.ckpt_path:
             return Segmenter.from_checkpoint(self.ckpt_path, **kw)
-        return Segmenter.from_model(self.model, threads=threads, trust_torchscript=self.trust_torchscript,
-                                    streams=streams, **kw)
+        return Segmenter.from_model(self.model, threads=threads, trust_torchscript=self.trust_torchscript, **kw)
 
 
 class Segmenter:
@@ -245,7 +254,7 @@ class Segmenter:
     @classmethod
     def from_model(cls, path: str | Path, device: str = "cpu", threshold: float | None = None,
                    crop: str | None = None, threads: int | None = None, tta: str = "none",
-                   trust_torchscript: bool = False, require_check: bool = True, streams: int = 1) -> "Segmenter":
+                   trust_torchscript: bool = False, require_check: bool = True) -> "Segmenter":
         """A checkpoint (``.ckpt``) or an export: its folder, its ``model.json`` or the model file next to it.
 
         The export's ``"file"`` must lie inside the folder of its ``model.json`` (no absolute path, no
@@ -276,7 +285,7 @@ class Segmenter:
         if require_check and not isinstance(spec.get("check"), dict):
             raise CheckpointError(f"model={sidecar}: has no check against its checkpoint (an interrupted or foreign "
                                   "export); export again with scripts/export.py")
-        net = ExportedNetwork(file, fmt, threads, trust_torchscript, low_precision=bool(spec.get("fp16")), streams=streams)
+        net = ExportedNetwork(file, fmt, threads, trust_torchscript, low_precision=bool(spec.get("fp16")))
         want = tuple(int(v) for v in spec.get("input_shape", []))
         if net.input_shape is not None and all(isinstance(v, int) for v in net.input_shape) and net.input_shape != want:
             raise CheckpointError(f"model={file}: input {list(net.input_shape)} does not match {sidecar.name}'s "

@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -12,7 +13,7 @@ import pytest
 
 from advseg.checkpoint import CheckpointError
 from advseg.export import export_model, sample_frames
-from advseg.inference import Segmenter
+from advseg.inference import Segmenter, export_format
 from advseg.metrics.pixel import mask_iou
 from advseg.needle import find_needle
 
@@ -69,7 +70,7 @@ TTA_THROUGH_EXPORT = """
 import sys
 import numpy as np
 from advseg.export import sample_frames
-from advseg.inference import Segmenter
+from advseg.inference import Segmenter, export_format
 ckpt, model, fmt = sys.argv[1:4]
 eager = Segmenter.from_checkpoint(ckpt, threshold=0.3, tta="flip")
 exported = Segmenter.from_model(model, threshold=0.3, tta="flip", trust_torchscript=fmt == "torchscript")
@@ -298,7 +299,7 @@ def test_predict_stream_with_several_workers_equals_one_frame_at_a_time(exports,
     """predict.py's workers: frames segmented at once in threads come back in order and equal to serial
     predictions (the same network: bit for bit)."""
     ckpt, paths = exports
-    seg = (Segmenter.from_checkpoint(ckpt) if fmt == "checkpoint" else Segmenter.from_model(paths[fmt], streams=3))
+    seg = (Segmenter.from_checkpoint(ckpt) if fmt == "checkpoint" else Segmenter.from_model(paths[fmt]))
     frames = sample_frames((120, 130), n=9, seed=5)
     serial = [seg.predict(img) for img in frames]
     stream = list(seg.predict_stream(enumerate(frames), lambda item: item[1], workers=3))
@@ -346,3 +347,13 @@ def test_the_predict_verb_runs_with_several_workers_as_with_one(exports, sim_dat
                         cwd=ROOT, capture_output=True, text=True, env=ENV, check=False, timeout=300)
     assert ov.returncode == 2 and len(ov.stderr.strip().splitlines()) == 1 and "workers=2" in ov.stderr, ov.stderr[-1000:]
     assert not (tmp_path / "ov" / "needle.csv").exists()
+    # The refusal comes before any model loads: an OpenVINO export whose model file is unreadable gets it too.
+    broken = tmp_path / "broken_ov"
+    shutil.copytree(Path(paths["openvino"]).parent, broken)
+    for f in broken.glob("*.xml"):
+        f.write_text("<not a model")
+    assert export_format(broken) == "openvino" and export_format(paths["onnx"]) == "onnx" and export_format(None) is None
+    early = subprocess.run([sys.executable, "scripts/predict.py", f"model={broken}", f"src={sim_dataset / 'images'}",
+                            "format=folder", "pixel_spacing_mm=[0.1,0.1]", "workers=2", f"paths.output_dir={tmp_path / 'ov2'}"],
+                           cwd=ROOT, capture_output=True, text=True, env=ENV, check=False, timeout=300)
+    assert early.returncode == 2 and "workers=2" in early.stderr and "readable" not in early.stderr, early.stderr[-1000:]
