@@ -53,19 +53,6 @@ def export_sidecar(path: str | Path) -> Path | None:
     return path if path.suffix == ".json" else path.parent / "model.json"
 
 
-def export_format(path: str | Path | None) -> str | None:
-    """The ``format`` an export's ``model.json`` names, read without loading the model; None for a checkpoint
-    or a description that does not parse (:meth:`Segmenter.from_model` names what is wrong with it)."""
-    sidecar = export_sidecar(path) if path else None
-    if sidecar is None or not sidecar.is_file():
-        return None
-    try:
-        fmt = json.loads(sidecar.read_text()).get("format")
-    except (OSError, ValueError, AttributeError):
-        return None
-    return fmt if isinstance(fmt, str) else None
-
-
 class ExportedNetwork:
     """An exported generator (ONNX Runtime, OpenVINO or TorchScript) behind one ``__call__``."""
 
@@ -77,6 +64,8 @@ class ExportedNetwork:
         per calling thread."""
         self.path, self.format = path, fmt
         self._local = threading.local()
+        self._idle: deque = deque()  # OpenVINO infer requests free for :meth:`start`
+        self._idle_lock = threading.Lock()
         if fmt == "torchscript" and not trust_torchscript:
             # torch.jit.load runs the file's scripted code (a crafted __setstate__ can write any file).
             raise CheckpointError(f"model={path}: a TorchScript export runs code when it is loaded; pass "
@@ -115,6 +104,32 @@ class ExportedNetwork:
             first = (str(e).strip().splitlines() or [type(e).__name__])[0]
             raise CheckpointError(f"model={path}: not a readable {fmt} model ({first[:160]})") from None
 
+    @property
+    def asynchronous(self) -> bool:
+        """Whether :meth:`start` returns before the inference ends (OpenVINO: its own threads run it)."""
+        return self.format == "openvino"
+
+    def start(self, x: np.ndarray) -> Callable[[], np.ndarray]:
+        """Begin inference on ``x``; the returned function waits for and returns its output (once).
+
+        OpenVINO runs it on an infer request of a pool (``start_async``), so the caller's thread prepares the
+        next frame meanwhile; the other formats compute here and the function returns the result."""
+        if not self.asynchronous:
+            out = self(x)
+            return lambda: out
+        with self._idle_lock:
+            request = self._idle.popleft() if self._idle else self._compiled.create_infer_request()
+        request.start_async({0: x})
+
+        def result() -> np.ndarray:
+            try:
+                request.wait()
+                return np.array(request.get_output_tensor(0).data)  # a copy: the request is used again
+            finally:
+                with self._idle_lock:
+                    self._idle.append(request)
+        return result
+
     def __call__(self, x: np.ndarray) -> np.ndarray:
         if self.format == "onnx":
             return self._sess.run(None, {"image": x})[0]
@@ -130,6 +145,17 @@ class ExportedNetwork:
 
 
 TTA_MODES = ("none", "flip")
+
+
+@dataclass
+class _Pending:
+    """A frame between :meth:`Segmenter._begin` and :meth:`Segmenter._finish`: its network outputs still to come."""
+
+    box: CropBox
+    letterbox: LetterboxParams
+    outputs: list[Callable[[], np.ndarray]]
+    t0: float
+    t1: float
 
 
 @dataclass(frozen=True)
@@ -339,15 +365,27 @@ class Segmenter:
 
     def predict(self, image: np.ndarray) -> Prediction:
         """Segment one native grayscale frame (uint8 or uint16)."""
+        return self._finish(self._begin(image))
+
+    def _begin(self, image: np.ndarray) -> _Pending:
+        """Prepare a frame and start its network (an asynchronous export returns while it runs)."""
         t0 = time.perf_counter()
         box = self.field(image)
         x, p = self.prepare(box.crop(image))
         t1 = time.perf_counter()
         if self.network is not None:  # an export takes one frame at a time (its batch size is fixed)
             views = [x, x[..., ::-1].copy()] if self.tta == "flip" else [x]
-            probs = [1.0 / (1.0 + np.exp(-self.network(v)[0, 0].astype(np.float32))) for v in views]
+            return _Pending(box, p, [self.network.start(v) for v in views], t0, t1)
+        probs = self._generator_probs(x)
+        return _Pending(box, p, [lambda pr=pr: pr for pr in probs], t0, t1)
+
+    def _finish(self, pending: _Pending) -> Prediction:
+        """Wait for a frame's network and map its probabilities back to the native grid."""
+        box, p, t0, t1 = pending.box, pending.letterbox, pending.t0, pending.t1
+        if self.network is not None:
+            probs = [1.0 / (1.0 + np.exp(-out()[0, 0].astype(np.float32))) for out in pending.outputs]
         else:
-            probs = self._generator_probs(x)
+            probs = [out() for out in pending.outputs]
         prob = probs[0] if len(probs) == 1 else 0.5 * (probs[0] + probs[1][:, ::-1])
         t2 = time.perf_counter()
         # cv2.resize returns a fresh array and the network's output is this call's own: no copy is needed
@@ -360,11 +398,16 @@ class Segmenter:
     def predict_stream(self, items: Iterable[T], image: Callable[[T], np.ndarray],
                        workers: int = 1) -> Iterator[tuple[T, Prediction]]:
         """``(item, predict(image(item)))`` for each item, in order, with up to ``workers`` frames segmented at once
-        in threads (the network, OpenCV and NumPy release the GIL: on a small CPU pre- and post-processing
-        overlap the network). Each prediction equals :meth:`predict`'s; at most ``workers + 1`` are held."""
+        (on a small CPU one frame's pre- and post-processing overlap another's network): an OpenVINO export runs
+        them as asynchronous requests from this thread, the checkpoint and ONNX Runtime in threads (the network,
+        OpenCV and NumPy release the GIL). Each prediction equals :meth:`predict`'s; at most ``workers + 1`` are
+        held; ``net_ms`` is then the time from a frame's start to its result."""
         if workers <= 1:
             for item in items:
                 yield item, self.predict(image(item))
+            return
+        if self.network is not None and self.network.asynchronous:
+            yield from self._stream_async(items, image, workers)
             return
         pool = ThreadPoolExecutor(workers, thread_name_prefix="advseg-predict")
         pending: deque = deque()
@@ -379,3 +422,29 @@ class Segmenter:
                 yield done, future.result()
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+
+    def _stream_async(self, items: Iterable[T], image: Callable[[T], np.ndarray],
+                      workers: int) -> Iterator[tuple[T, Prediction]]:
+        """:meth:`predict_stream` for an asynchronous export: one thread, ``workers`` frames in flight on the
+        runtime's own threads (OpenVINO called from several Python threads at once deadlocked once in testing;
+        its asynchronous requests are the documented way)."""
+        started: deque = deque()
+        source = iter(items)
+        while True:
+            try:
+                item = next(source)
+                begun = self._begin(image(item))
+            except StopIteration:
+                break
+            except Exception:  # the frames already started come out before a later frame's error is raised
+                while started:
+                    done, pending = started.popleft()
+                    yield done, self._finish(pending)
+                raise
+            started.append((item, begun))
+            if len(started) >= workers:
+                done, pending = started.popleft()
+                yield done, self._finish(pending)
+        while started:
+            done, pending = started.popleft()
+            yield done, self._finish(pending)

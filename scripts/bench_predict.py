@@ -161,9 +161,6 @@ def agreement(ckpt: Path, model: Path, video: Path, every: int = 4) -> dict:
             "max_prob_diff": float(np.max(diffs))}
 
 
-ONE_WORKER = "@workers=1"  # the row key of a backend's workers=1 run
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ckpt", type=Path)
@@ -173,8 +170,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--backends", default="checkpoint,onnx,onnx-int8,openvino,openvino-fp16")
-    ap.add_argument("--one-worker", default="",
-                    help="backends timed with workers=1 too, beside predict.py's default workers (comma list)")
+    ap.add_argument("--worker-rows", default="",
+                    help="extra rows BACKEND@N: that backend with workers=N beside predict.py's default (comma list, "
+                         "e.g. openvino@1,openvino@3)")
     ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_predict")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
     args = ap.parse_args()
@@ -202,8 +200,11 @@ def main() -> None:
             refused[b] = str(e).split("error: ")[-1].strip().splitlines()[0]
     backends = [b for b in backends if b in models]
     agree = {b: agreement(ckpt, m, video) for b, m in models.items() if b != "checkpoint"}
-    runs = [(b, None) for b in backends] + [(b, 1) for b in args.one_worker.split(",") if b in models]
-    rowkey = {(b, w): b if w is None else f"{b}{ONE_WORKER}" for b, w in runs}
+    extra = [tuple(r.split("@")) for r in args.worker_rows.split(",") if r]
+    if any(len(r) != 2 or not r[1].isdigit() or int(r[1]) < 1 for r in extra):
+        raise SystemExit(f"--worker-rows={args.worker_rows}: each entry must be BACKEND@N with N >= 1")
+    runs = [(b, None) for b in backends] + [(b, int(n)) for b, n in extra if b in models]
+    rowkey = {(b, w): b if w is None else f"{b}@workers={w}" for b, w in runs}
     results: dict[str, list] = {rowkey[r]: [] for r in runs} | {"bare": []}
     for _ in range(args.repeats):  # interleaved, so drift hits every row alike
         for b, w in runs:
@@ -233,11 +234,11 @@ def main() -> None:
               "openvino": "`predict.py model=` OpenVINO export (fp32)",
               "openvino-fp16": "`predict.py model=` OpenVINO export, `fp16=true`",
               "bare": "bare OpenCV + PyTorch script"}
-    labels.update({k + ONE_WORKER: labels[k] + ", `workers=1`" for k in backends})
+    labels.update({rowkey[b, w]: labels[b] + f", `workers={w}`" for b, w in runs if w is not None})
     rows = []
     for k in [*results]:
         a = med[k]
-        base = k.removesuffix(ONE_WORKER)
+        base = k.split("@")[0]
         ag = agree.get(base)
         rows.append([labels[k], f"{n / a['frames_s']:.1f}", f"{1000 * a['frames_s'] / n:.1f}", f"{a['wall_s']:.2f}",
                      f"{n / a['wall_s']:.1f}", f"{ag['mean_iou']:.4f} (min {ag['min_iou']:.3f})" if ag else "reference"
@@ -246,12 +247,12 @@ def main() -> None:
     lines = [
         "# predict.py end to end on a recording", "",
         f"Produced by `python scripts/bench_predict.py --threads {args.threads} --repeats {args.repeats} --backends "
-        f"{args.backends}` at commit `{report['commit']}`; CPU: {describe_hardware({**hw, 'cpu_threads': args.threads})}.",
+        f"{args.backends}{f' --worker-rows {args.worker_rows}' if args.worker_rows else ''}` at commit `{report['commit']}`; CPU: {describe_hardware({**hw, 'cpu_threads': args.threads})}.",
         "",
         f"Recording: {what}, {n} frames at {shape[1]} x {shape[0]} px (H.264); checkpoint `{ckpt}` (U-Net/resnet18 at "
         "128 x 128, the quickstart architecture). Every command decodes, segments, fits the needle and writes a CSV "
         "row and an overlay frame per frame (predict.py also runs the misalignment monitor, decodes ahead in a thread, "
-        "segments `workers` frames at once (its default; `workers=1` rows: one at a time) and "
+        "segments `workers` frames at once (its default, 2, unless a row names another) and "
         f"encodes the overlay in another thread); median of {args.repeats} interleaved runs. Agreement: mask IoU "
         f"against the checkpoint on every 4th frame ({agree[next(iter(agree))]['frames'] if agree else 0} frames).", "",
         *md_table(["command", "frames/s (frame loop)", "ms / frame", "whole command (s)", "frames/s (whole command)",

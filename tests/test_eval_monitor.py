@@ -115,3 +115,45 @@ def test_segmenter_options_are_one_rule_for_every_verb(tiny_run):
     seg = from_cfg.build()
     assert seg.threshold == 0.3 and seg.tta == "flip" and seg.generator is not None
     assert SegmenterOptions.from_config(cfg, tta="none").tta == "none"  # given values override the config
+
+
+def test_nice_ticks_are_round_and_cover_the_range():
+    from advseg.report.chart import nice_ticks
+
+    assert nice_ticks(0, 447) == [0, 100, 200, 300, 400, 500]
+    assert nice_ticks(0, 0.37, 5) == [0, 0.1, 0.2, 0.3, 0.4]
+    assert nice_ticks(-3, 7, 6) == [-4, -2, 0, 2, 4, 6, 8]
+    assert nice_ticks(5, 5) == [5, 5.2, 5.4, 5.6, 5.8, 6.0]  # an empty range gets one unit
+
+
+def test_line_chart_draws_each_value_where_its_axes_put_it(tmp_path):
+    """A rising line y = x over x = 0..100 lies on the plot's diagonal; flags are red ticks at their frames."""
+    from advseg.report.chart import COLOURS, Series, line_chart
+
+    path = tmp_path / "c.png"
+    x = list(range(101))
+    line_chart(path, x, [Series("y", [float(v) for v in x])], marks=[50], marks_label="flag", xlabel="frame",
+               size=(960, 420))
+    img = cv2.imread(str(path))
+    assert img.shape == (420, 960, 3)
+    left, right, top, bottom = 70, 20, 20, 55  # the chart's margins
+    blue = np.all(np.abs(img.astype(int) - COLOURS[0]) < 30, axis=2)
+    for xv in (10, 50, 90):  # ticks 0..100 on both axes: y = x maps to the diagonal of the plot box
+        u = round(left + xv / 100 * (960 - left - right))
+        v = round(420 - bottom - xv / 100 * (420 - top - bottom))
+        assert blue[v - 3:v + 4, u].any(), (xv, u, v)
+    red = np.all(np.abs(img.astype(int) - COLOURS[3]) < 30, axis=2)
+    u50 = round(left + 0.5 * (960 - left - right))
+    assert red[420 - bottom - 6, u50 - 1:u50 + 2].any() and not red[420 - bottom - 6, left + 5:u50 - 5].any()
+
+
+def test_the_monitor_plot_loads_no_matplotlib(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import sys; from pathlib import Path; from advseg.needle.monitor import plot_monitor; "
+            "plot_monitor([{'frame': i, 'length_mm': float(i), 'reference_mm': 1.0, 'misaligned': i == 3} "
+            f"for i in range(9)], {{'onset_frame': 2}}, Path(r'{tmp_path / 'm.png'}')); "
+            "print('matplotlib' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False" and (tmp_path / "m.png").stat().st_size > 1000

@@ -3,7 +3,6 @@
 import csv
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,7 +12,7 @@ import pytest
 
 from advseg.checkpoint import CheckpointError
 from advseg.export import export_model, sample_frames
-from advseg.inference import Segmenter, export_format
+from advseg.inference import Segmenter
 from advseg.metrics.pixel import mask_iou
 from advseg.needle import find_needle
 
@@ -70,7 +69,7 @@ TTA_THROUGH_EXPORT = """
 import sys
 import numpy as np
 from advseg.export import sample_frames
-from advseg.inference import Segmenter, export_format
+from advseg.inference import Segmenter
 ckpt, model, fmt = sys.argv[1:4]
 eager = Segmenter.from_checkpoint(ckpt, threshold=0.3, tta="flip")
 exported = Segmenter.from_model(model, threshold=0.3, tta="flip", trust_torchscript=fmt == "torchscript")
@@ -294,7 +293,7 @@ def test_predict_with_an_export_loads_no_torch(exports, sim_dataset, tmp_path):
         assert len(rows) == len(list((sim_dataset / "images").glob("*.png"))) and (out / "length.png").stat().st_size > 0
 
 
-@pytest.mark.parametrize("fmt", ["checkpoint", "onnx"])
+@pytest.mark.parametrize("fmt", ["checkpoint", "onnx", "openvino"])
 def test_predict_stream_with_several_workers_equals_one_frame_at_a_time(exports, fmt):
     """predict.py's workers: frames segmented at once in threads come back in order and equal to serial
     predictions (the same network: bit for bit)."""
@@ -307,11 +306,38 @@ def test_predict_stream_with_several_workers_equals_one_frame_at_a_time(exports,
     for a, (_, b) in zip(serial, stream):
         assert np.array_equal(a.prob, b.prob) and np.array_equal(a.mask, b.mask)
     assert len({float(p.prob.mean()) for p in serial}) == 9  # nine different frames, not one answer nine times
+    if fmt == "openvino":  # two asynchronous requests per frame with test-time mirroring
+        flip = Segmenter.from_model(paths[fmt], tta="flip")
+        pairs = zip([flip.predict(img) for img in frames], flip.predict_stream(frames, lambda f: f, workers=3))
+        assert all(np.array_equal(a.prob, b.prob) for a, (_, b) in pairs)
 
 
-def test_predict_stream_raises_a_frames_error_after_the_frames_before_it(exports):
+STRESS = """
+import sys
+from advseg.export import sample_frames
+from advseg.inference import Segmenter
+seg = Segmenter.from_model(sys.argv[1])
+frames = sample_frames((120, 130), n=6, seed=1)
+for _ in range(40):
+    for w in (2, 3, 4):
+        assert len(list(seg.predict_stream(frames, lambda f: f, workers=w))) == 6
+print("DONE")
+"""
+
+
+def test_openvino_streams_many_times_without_deadlock(exports):
+    """predict.py workers=3 with OpenVINO once hung when several Python threads called it; the asynchronous
+    requests from one thread run 120 streams here (a hang fails the timeout instead of stalling the suite)."""
+    _, paths = exports
+    proc = subprocess.run([sys.executable, "-c", STRESS, str(paths["openvino"])], cwd=ROOT, capture_output=True,
+                          text=True, env=ENV, timeout=240, check=False)
+    assert proc.returncode == 0 and "DONE" in proc.stdout, proc.stderr[-2000:]
+
+
+@pytest.mark.parametrize("fmt", ["onnx", "openvino"])
+def test_predict_stream_raises_a_frames_error_after_the_frames_before_it(exports, fmt):
     ckpt, paths = exports
-    seg = Segmenter.from_model(paths["onnx"])
+    seg = Segmenter.from_model(paths[fmt])
     frames = sample_frames((120, 130), n=4, seed=5)
     frames[2] = np.zeros((0, 130), np.uint8)  # an empty frame: the letterbox refuses it
     got = []
@@ -322,38 +348,25 @@ def test_predict_stream_raises_a_frames_error_after_the_frames_before_it(exports
 
 
 def test_the_predict_verb_runs_with_several_workers_as_with_one(exports, sim_dataset, tmp_path):
-    """The whole verb: needle.csv is the same row for row (timing columns aside) with workers=1 and workers=3."""
+    """The whole verb: needle.csv is the same row for row (timing columns aside) with workers=1 and workers=3, for
+    ONNX Runtime (threads) and OpenVINO (asynchronous requests)."""
     _, paths = exports
     tables = {}
-    for w in (1, 3):
-        out = tmp_path / f"w{w}"
-        proc = subprocess.run([sys.executable, "scripts/predict.py", f"model={paths['onnx']}",
+    for fmt, w in (("onnx", 1), ("onnx", 3), ("openvino", 3)):
+        out = tmp_path / f"{fmt}{w}"
+        proc = subprocess.run([sys.executable, "scripts/predict.py", f"model={paths[fmt]}",
                                f"src={sim_dataset / 'images'}", "format=folder", "pixel_spacing_mm=[0.1,0.1]",
                                f"workers={w}", f"paths.output_dir={out}"], cwd=ROOT, capture_output=True, text=True,
                               env=ENV, check=False, timeout=300)
         assert proc.returncode == 0, proc.stderr[-2000:]
         rows = list(csv.DictReader((out / "needle.csv").open()))
-        tables[w] = [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in rows]
+        tables[fmt, w] = [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in rows]
         assert json.loads((out / "summary.json").read_text())["workers"] == w
-    assert tables[1] == tables[3] and len(tables[1]) == len(list((sim_dataset / "images").glob("*.png")))
+    assert tables["onnx", 1] == tables["onnx", 3] and len(tables["onnx", 1]) == len(list((sim_dataset / "images").glob("*.png")))
+    assert [r["found"] for r in tables["openvino", 3]] == [r["found"] for r in tables["onnx", 1]]
     bad = subprocess.run([sys.executable, "scripts/predict.py", f"model={paths['openvino']}", f"src={sim_dataset / 'images'}",
                           "format=folder", "pixel_spacing_mm=[0.1,0.1]", "workers=0", f"paths.output_dir={tmp_path / 'w0'}"],
                          cwd=ROOT, capture_output=True, text=True, env=ENV, check=False)
     assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
         "error: workers=0: must be an integer >= 1 (frames segmented at once)"], bad.stderr[-1000:]
     assert not (tmp_path / "w0" / "needle.csv").exists()
-    ov = subprocess.run([sys.executable, "scripts/predict.py", f"model={paths['openvino']}", f"src={sim_dataset / 'images'}",
-                         "format=folder", "pixel_spacing_mm=[0.1,0.1]", "workers=2", f"paths.output_dir={tmp_path / 'ov'}"],
-                        cwd=ROOT, capture_output=True, text=True, env=ENV, check=False, timeout=300)
-    assert ov.returncode == 2 and len(ov.stderr.strip().splitlines()) == 1 and "workers=2" in ov.stderr, ov.stderr[-1000:]
-    assert not (tmp_path / "ov" / "needle.csv").exists()
-    # The refusal comes before any model loads: an OpenVINO export whose model file is unreadable gets it too.
-    broken = tmp_path / "broken_ov"
-    shutil.copytree(Path(paths["openvino"]).parent, broken)
-    for f in broken.glob("*.xml"):
-        f.write_text("<not a model")
-    assert export_format(broken) == "openvino" and export_format(paths["onnx"]) == "onnx" and export_format(None) is None
-    early = subprocess.run([sys.executable, "scripts/predict.py", f"model={broken}", f"src={sim_dataset / 'images'}",
-                            "format=folder", "pixel_spacing_mm=[0.1,0.1]", "workers=2", f"paths.output_dir={tmp_path / 'ov2'}"],
-                           cwd=ROOT, capture_output=True, text=True, env=ENV, check=False, timeout=300)
-    assert early.returncode == 2 and "workers=2" in early.stderr and "readable" not in early.stderr, early.stderr[-1000:]

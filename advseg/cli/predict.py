@@ -20,7 +20,7 @@ from ..prediction import FrameSelection, NoFramesSelected, predict_recordings
 
 
 def predict(cfg: DictConfig) -> dict:
-    from ..inference import SegmenterOptions, export_format
+    from ..inference import SegmenterOptions
 
     out = Path(cfg.paths.output_dir)
     if (out / "needle.csv").exists() and not cfg.get("overwrite", False):
@@ -29,9 +29,6 @@ def predict(cfg: DictConfig) -> dict:
     workers = cfg.get("workers", 1)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers={workers!r}: must be an integer >= 1 (frames segmented at once)")
-    if workers > 1 and export_format(options.model) == "openvino":  # checked before any model loads
-        raise ValueError(f"workers={workers}: an OpenVINO export runs one frame at a time (with several threads it "
-                         "deadlocked in testing); use workers=1, or an ONNX export or the checkpoint")
     kind = str(cfg.format)
     recs = [open_recording(p, kind) for p in find_recordings(cfg.src, kind)]
     spacing = recording_spacing(to_plain(cfg.get("pixel_spacing_mm")), recs)

@@ -17,10 +17,10 @@ start_s: null
 end_s: null
 video: true                # write overlay_<recording>.mp4
 fps: 10
-# Frames segmented at once, each in a thread (rows, monitor and overlays stay in frame order): 2 ran 15-31 % faster in
-# the frame loop on 2 cores (benchmarks/predict.md), but with an OpenVINO export it deadlocked once in four test runs
-# (cause not found), so that is refused and the default is 1
-workers: 1
+# Frames segmented at once (rows, monitor and overlays stay in frame order): an OpenVINO export runs them as
+# asynchronous requests from one thread, the checkpoint and ONNX Runtime in threads. On 2 cores 3 ran faster than 1
+# and 2 in the frame loop (benchmarks/predict.md)
+workers: 3
 overwrite: false
 
 hydra:

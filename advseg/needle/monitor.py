@@ -112,18 +112,10 @@ def detection_summary(rows: list[dict], onset: int) -> dict:
 
 def plot_monitor(rows: list[dict], summary: dict, path: Path) -> None:
     """Shaft length, its ring-buffer mean and the monitor's flags per frame."""
-    from matplotlib.figure import Figure  # no pyplot: no backend or global state, 0.2 s less start-up
+    from ..report.chart import Series, line_chart
 
-    f = [r["frame"] for r in rows]
-    fig = Figure(figsize=(8, 3.5))
-    ax = fig.subplots()
-    ax.plot(f, [r["length_mm"] for r in rows], label="shaft length (mm)")
-    ax.plot(f, [r["reference_mm"] for r in rows], "--", label="ring-buffer mean (mm)")
-    flagged = [r["frame"] for r in rows if r["misaligned"]]
-    ax.scatter(flagged, [0] * len(flagged), marker="|", color="red", s=200, label="misaligned flag")
-    if "onset_frame" in summary:
-        ax.axvline(summary["onset_frame"], color="grey", ls=":", label="probe starts turning")
-    ax.set_xlabel("frame")
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    line_chart(path, [r["frame"] for r in rows],
+               [Series("shaft length (mm)", [r["length_mm"] for r in rows]),
+                Series("ring-buffer mean (mm)", [r["reference_mm"] for r in rows], dashed=True)],
+               marks=[r["frame"] for r in rows if r["misaligned"]], marks_label="misaligned flag",
+               vline=summary.get("onset_frame"), vline_label="probe starts turning", xlabel="frame")
