@@ -49,8 +49,10 @@ BEFORE_OVERRIDES = ["channels_last=false", "loss.terms.contextual.downsample=1",
 # (1eb4bba-5065793: Dice + BCE, five stages, the half-width decoder, 2x pooling), on the current code.
 PREVIOUS_OVERRIDES = ["generator.encoder_depth=5", "generator.decoder_channels=[128,64,32,16,8]",
                       "loss.terms.contextual.downsample=2"]
-RECIPES = {"before": BEFORE_OVERRIDES, "previous": PREVIOUS_OVERRIDES, "after": []}
-SIM_WORKERS = {"before": 1, "previous": None, "after": None}
+# This commit's quickstart validating every phase-1 epoch, as it did before val.every_supervised.
+EVERY_EPOCH_OVERRIDES = ["val.every_supervised=1"]
+RECIPES = {"before": BEFORE_OVERRIDES, "previous": PREVIOUS_OVERRIDES, "after": [], "every-epoch-val": EVERY_EPOCH_OVERRIDES}
+SIM_WORKERS = {"before": 1, "previous": None, "after": None, "every-epoch-val": None}
 ISA_ENV = {"native": {}, "avx2": {"ATEN_CPU_CAPABILITY": "avx2", "ONEDNN_MAX_CPU_ISA": "AVX2",
                                   "MKL_ENABLE_INSTRUCTIONS": "AVX2"}}
 
@@ -247,7 +249,8 @@ def report(res: dict, args) -> str:
              "`before`: the quickstart recipe and code of commit `" + args.before_ref + "`; `after`: this commit's; "
              "`previous`: this commit's code with the quickstart's network and contextual loss just before its four-stage "
              "encoder ("
-             + ", ".join(f"`{o}`" for o in PREVIOUS_OVERRIDES) + "). "
+             + ", ".join(f"`{o}`" for o in PREVIOUS_OVERRIDES) + "); `every-epoch-val`: this commit's with "
+             + ", ".join(f"`{o}`" for o in EVERY_EPOCH_OVERRIDES) + " (phase 1 validated after every epoch). "
              "Before's breakdown runs its settings (" + ", ".join(f"`{o}`" for o in BEFORE_OVERRIDES) +
              ", one simulation process) on the current code.", ""]
     whole = res.get("whole") or []
@@ -266,6 +269,9 @@ def report(res: dict, args) -> str:
                            "s / epoch", "evaluation (s)", "held-out IoU"], rows) + [""]
     for isa, parts in (res.get("breakdown") or {}).items():
         lines += [f"## Breakdown ({isa} kernels)", "",
+                  *([f"Kept from the run at commit `{res['breakdown_commit']}` (this run timed the whole command only; "
+                     "its CPU: " + describe_hardware(res["breakdown_hardware"]) + ").", ""]
+                    if res.get("breakdown_commit") else []),
                   "Median of the repeated measurements on real batches of the recipe's data, scaled to its epochs "
                   "(the per-run column is what one `make demo` spends there). The contextual loss and the "
                   "discriminator are timed on their own; the other rows are whole steps and passes.", ""]
@@ -326,6 +332,13 @@ def main() -> None:
     work = Path(tempfile.mkdtemp(prefix="bench_demo_"))
     res: dict = {"commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(), "whole": [], "breakdown": {},
                  "avx2_skipped": skipped_b or skipped_w}
+    previous = args.out / "demo.json"
+    if "breakdown" not in parts and previous.is_file():  # the breakdown of the last run that measured it stays
+        old = json.loads(previous.read_text())
+        if old.get("breakdown"):
+            res["breakdown"] = old["breakdown"]
+            res["breakdown_commit"] = old.get("breakdown_commit") or old["commit"]
+            res["breakdown_hardware"] = old.get("breakdown_hardware") or old["hardware"]
     try:
         if "breakdown" in parts:
             for isa in isas:

@@ -161,6 +161,13 @@ def agreement(ckpt: Path, model: Path, video: Path, every: int = 4) -> dict:
             "max_prob_diff": float(np.max(diffs))}
 
 
+def default_workers() -> int:
+    """``predict.py``'s default ``workers`` (its config file)."""
+    from omegaconf import OmegaConf
+
+    return int(OmegaConf.load(ROOT / "advseg" / "configs" / "predict.yaml").workers)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ckpt", type=Path)
@@ -252,7 +259,7 @@ def main() -> None:
         f"Recording: {what}, {n} frames at {shape[1]} x {shape[0]} px (H.264); checkpoint `{ckpt}` (U-Net/resnet18 at "
         "128 x 128, the quickstart architecture). Every command decodes, segments, fits the needle and writes a CSV "
         "row and an overlay frame per frame (predict.py also runs the misalignment monitor, decodes ahead in a thread, "
-        "segments `workers` frames at once (its default, 2, unless a row names another) and "
+        f"segments `workers` frames at once (its default, {default_workers()}, unless a row names another) and "
         f"encodes the overlay in another thread); median of {args.repeats} interleaved runs. Agreement: mask IoU "
         f"against the checkpoint on every 4th frame ({agree[next(iter(agree))]['frames'] if agree else 0} frames).", "",
         *md_table(["command", "frames/s (frame loop)", "ms / frame", "whole command (s)", "frames/s (whole command)",

@@ -359,3 +359,42 @@ def test_phase_two_with_a_conditional_discriminator_from_an_image_blind_checkpoi
         torch.testing.assert_close(v, fresh_d[k])
     train(cfg)
     assert _metrics(tmp_path / "p2")["global_step"] == 2
+
+
+def test_validating_phase_one_every_second_epoch_leaves_training_and_best_unchanged(sim_dataset, tmp_path):
+    """val.every_supervised=2 over 3 + 1 epochs validates epochs 2, 3 (phase 1's last) and 4 only; the weights
+    after every epoch and the selected best checkpoint are those of validating every epoch."""
+    import torch
+
+    from advseg.training.run import train
+
+    runs = {}
+    for k in (1, 2):
+        out = tmp_path / f"every{k}"
+        train(compose_cfg("train", tiny_train_overrides(out, sim_dataset) + [
+            "phases.supervised_epochs=3", "phases.adversarial_epochs=1", "trainer.limit_train_batches=2",
+            "trainer.limit_val_batches=2", "logger=none", f"val.every_supervised={k}"]))
+        runs[k] = out
+    lines = (runs[2] / "train.log").read_text().splitlines()
+    assert ["val/iou -" in ln for ln in lines] == [True, False, False, False], lines
+    assert all("val/iou -" not in ln for ln in (runs[1] / "train.log").read_text().splitlines())
+    for name in ("last.ckpt", "best.ckpt"):
+        a, b = (torch.load(runs[k] / "checkpoints" / name, map_location="cpu", weights_only=False)["state_dict"]
+                for k in (1, 2))
+        assert a.keys() == b.keys() and all(torch.equal(a[n], b[n]) for n in a), name
+    m1, m2 = (json.loads((runs[k] / "metrics.json").read_text()) for k in (1, 2))
+    assert m1["best"]["epoch"] == m2["best"]["epoch"] and m1["best"]["value"] == m2["best"]["value"]
+    assert m2["best_per_phase"]["supervised"]["epoch"] in (1, 2)  # 0-based: epochs 2 and 3 were validated
+
+
+def test_every_supervised_is_checked_before_training(sim_dataset, tmp_path):
+    import subprocess
+    import sys
+
+    base = tiny_train_overrides(tmp_path / "bad", sim_dataset)
+    for extra, words in ((["val.every_supervised=0"], "val.every_supervised"),
+                         (["val.every_supervised=2", "scheduler=plateau"], "ReduceLROnPlateau")):
+        proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "train.py"), *base, *extra], capture_output=True,
+                              text=True, cwd=tmp_path, env={**__import__("os").environ, "NO_ALBUMENTATIONS_UPDATE": "1"})
+        assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and words in proc.stderr, proc.stderr
+        assert not (tmp_path / "bad" / "checkpoints").exists()

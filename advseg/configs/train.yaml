@@ -43,6 +43,9 @@ optim:                     # any torch.optim class per phase: optim.supervised._
 
 val:
   threshold: 0.5
+  # Validate phase 1 every k-th epoch (and at its last): best.ckpt is phase 2's best by default and phase 2 goes on from
+  # phase 1's last weights, so a larger k only saves time (best_supervised.ckpt is then the best validated epoch)
+  every_supervised: 1
   loss: null               # val/loss (every loss term again per validation batch): null = only when monitor=val/loss
   n_overlays: 4            # validation frames logged as image | truth | prediction
 

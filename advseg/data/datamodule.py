@@ -317,6 +317,9 @@ class NeedleDataModule(pl.LightningDataModule):
         sampler = EpochSampler(len(ds), self.seed if seed is None else seed, shuffle, samples)
         # A last training batch of one breaks BatchNorm in training mode (e.g. DeepLabV3+'s pooling branch).
         drop_last = split in ("train", "unlabelled") and len(sampler) > 1 and len(sampler) % self.batch_size == 1
+        # An evaluation loader draws its workers' base seed from a generator of its own: from the global one, each
+        # validation pass moved the random numbers training uses next (so validating less often changed the model).
+        private = None if split in ("train", "unlabelled") else torch.Generator().manual_seed(int(sampler.seed))
         return DataLoader(
             ds,
             batch_size=self.batch_size,
@@ -324,6 +327,7 @@ class NeedleDataModule(pl.LightningDataModule):
             num_workers=self.num_workers,
             persistent_workers=self.num_workers > 0,
             drop_last=drop_last,
+            generator=private,
         )
 
     def check_resize(self, max_frames: int = 64, max_lost: float = 0.2) -> float:

@@ -97,6 +97,29 @@ class PhaseBest(Checkpoint):
                      for phase, b in state.get("best", {}).items()}
 
 
+class ValidationSchedule(Callback):
+    """Validate phase 1 only every ``every_supervised``-th epoch and at its last; phase 2 as the trainer says.
+
+    Phase 1's validation picks nothing that ``best.ckpt`` uses under the default ``last_phase`` rule and
+    phase 2 continues from phase 1's last weights, so skipping it leaves training and the selected checkpoint
+    as they were (tested); ``best_supervised.ckpt`` is then the best of the validated epochs."""
+
+    def __init__(self, every_supervised: int):
+        self.every = int(every_supervised)
+
+    def on_fit_start(self, trainer: pl.Trainer, module: pl.LightningModule) -> None:
+        self._configured = trainer.check_val_every_n_epoch
+
+    def on_train_epoch_start(self, trainer: pl.Trainer, module: pl.LightningModule) -> None:
+        epoch = trainer.current_epoch
+        if epoch >= module.supervised_epochs:
+            trainer.check_val_every_n_epoch = self._configured
+        elif (epoch + 1) % self.every == 0 or epoch + 1 == module.supervised_epochs:
+            trainer.check_val_every_n_epoch = 1
+        else:  # Lightning validates when (epoch + 1) is a multiple of this: here it is not
+            trainer.check_val_every_n_epoch = epoch + 2
+
+
 def checkpoint_sizes(ckpt_dir: Path) -> dict[str, int]:
     """Bytes of each checkpoint file in the folder (a link counts once, as its target)."""
     return {p.name: p.stat().st_size for p in sorted(Path(ckpt_dir).glob("*.ckpt")) if not p.is_symlink()}

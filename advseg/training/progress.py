@@ -51,12 +51,17 @@ class EpochProgress(Callback):
         self.monitor, self.mode = monitor, mode
         self.durations: dict[str, list[float]] = {}
         self.best: tuple[float, int] | None = None
+        self._validated: int | None = None  # the last epoch that ran validation
 
     def on_fit_start(self, trainer: pl.Trainer, module: pl.LightningModule) -> None:
         self._t_fit = time.perf_counter()
 
     def on_train_epoch_start(self, trainer: pl.Trainer, module: pl.LightningModule) -> None:
         self._t_epoch = time.perf_counter()
+
+    def on_validation_epoch_end(self, trainer: pl.Trainer, module: pl.LightningModule) -> None:
+        if not trainer.sanity_checking:  # callback_metrics keep an earlier epoch's value in an epoch without one
+            self._validated = trainer.current_epoch
 
     def _improved(self, value: float) -> bool:
         if self.best is None:
@@ -74,8 +79,10 @@ class EpochProgress(Callback):
         loss = metrics.get("train/loss")
         if loss is not None:
             parts.append(f"loss {float(loss):.4f}")
-        value = metrics.get(self.monitor)
-        if value is not None and math.isfinite(float(value)):
+        value = metrics.get(self.monitor) if self._validated == epoch else None
+        if value is None:
+            parts.append(f"{self.monitor} -")
+        elif math.isfinite(float(value)):
             v = float(value)
             if self._improved(v):
                 self.best = (v, epoch + 1)

@@ -28,7 +28,7 @@ from ..data.splits import save_splits
 from ..jsonio import read_json_or_none, write_json
 from ..models import check_input_size
 from ..sim import SimConfig, simulate_spec
-from .callbacks import HardNegativeMining, PhaseBest, RunSummary
+from .callbacks import HardNegativeMining, PhaseBest, RunSummary, ValidationSchedule
 from .lock import check_free, run_folder_lock
 from ..provenance import git_commit, hardware, package_versions
 from .module import AdvSegModule, load_generator_weights
@@ -165,7 +165,9 @@ def build_trainer(cfg: DictConfig, module: AdvSegModule, out: Path, extra_callba
                    lambda_adv=module.lambda_adv, supervised_epochs=module.supervised_epochs,
                    adversarial_epochs=module.adversarial_epochs)
     progress = EpochProgress(out / "train.log", str(cfg.monitor), str(cfg.monitor_mode))
-    callbacks = [best, last, RunSummary(out, best, hparams), progress, *build_callbacks(cfg),
+    every = int(cfg.get("val", {}).get("every_supervised", 1) or 1)
+    schedule = [ValidationSchedule(every)] if every > 1 else []
+    callbacks = [*schedule, best, last, RunSummary(out, best, hparams), progress, *build_callbacks(cfg),
                  *(extra_callbacks or [])]
     return pl.Trainer(default_root_dir=str(out), callbacks=callbacks, logger=build_logger(cfg),
                       use_distributed_sampler=False, **tcfg)

@@ -107,6 +107,12 @@ def validate_train_config(cfg: DictConfig) -> None:
             check_number(f"optim.{phase}.lr", node["lr"], low=0.0, low_open=True)
     check_number("optim.grad_clip", select(cfg, "optim.grad_clip", 0.0), low=0.0)
     check_number("val.threshold", select(cfg, "val.threshold", 0.5), low=0.0, high=1.0, low_open=True)
+    every = select(cfg, "val.every_supervised", 1)
+    check_number("val.every_supervised", every, low=1, integer=True)
+    sup_sched = str((to_plain(select(cfg, "scheduler.supervised")) or {}).get("_target_", ""))
+    if every > 1 and sup_sched.endswith("ReduceLROnPlateau"):
+        raise ConfigError(f"val.every_supervised={every}: phase 1's scheduler {sup_sched} steps on the validation "
+                          "metric of every epoch; use val.every_supervised=1 or another scheduler")
     check_number("seed", select(cfg, "seed"), low=0, integer=True)
     monitor = select(cfg, "monitor")
     if monitor not in MONITOR_KEYS:

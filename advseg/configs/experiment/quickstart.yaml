@@ -48,6 +48,10 @@ loss:
 phases:
   supervised_epochs: 12
   adversarial_epochs: 3
+val:
+  # Phase 1 validated at epochs 4, 8 and 12 only: best.ckpt is phase 2's best, so the model is the same (tested) and
+  # 9 validation passes fewer (benchmarks/demo.md)
+  every_supervised: 4
 optim:
   supervised: {lr: 1.0e-3}
   generator: {lr: 2.0e-4}
