@@ -425,6 +425,10 @@ def test_rank_scores_put_a_learned_needle_above_the_background_and_the_complemen
     seg = Segmenter.from_checkpoint(run_dir / "checkpoints" / "best.ckpt")
     learned = bench.rank_scores(seg, Path(ds), 1, np.random.default_rng(0))
     assert learned["frames"] >= 6 and learned["pixel_auc"] > 0.9 and learned["mean_on"] > 10 * learned["mean_off"]
+    assert learned["touched"] > 0.8 and learned["gain"] == 1.0
+    frame = np.array([[0, 100, 200, 255]], np.uint8)
+    assert bench.with_gain(frame, 1.0) is frame and bench.with_gain(frame, 2.0).tolist() == [[0, 200, 255, 255]]
+    assert bench.with_gain(frame.astype(np.uint16) * 200, 0.5).tolist() == [[0, 10000, 20000, 25500]]
 
     swapped = tmp_path / "swapped"
     shutil.copytree(ds, swapped)
@@ -443,4 +447,8 @@ def test_rank_scores_put_a_learned_needle_above_the_background_and_the_complemen
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_rank.py"), "--ckpts", str(tmp_path / "no.ckpt"),
                            "--sets", "d_real_needle", "--out", str(out)], capture_output=True, text=True)
     assert proc.returncode == 2 and "'d_real_needle'" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_rank.py"), "--ckpts", str(tmp_path / "no.ckpt"),
+                           "--gains", "1", "0", "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "--gains" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not out.exists()
