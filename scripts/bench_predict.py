@@ -183,6 +183,9 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_predict")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
     args = ap.parse_args()
+    from advseg.provenance import git_commit
+
+    commit = git_commit(ignore=("benchmarks/",))  # the code as the runs start (an edit meanwhile is not what ran)
     args.work.mkdir(parents=True, exist_ok=True)
     if args.video is None:
         video, spacing, what = args.work / "recording.mp4", (0.0761, 0.0765), "simulated, needle visible"
@@ -229,11 +232,11 @@ def main() -> None:
         results["bare"].append({"wall_s": wall, "frames_s": float(line[1]), "n": int(line[3])})
     med = {k: {m: float(np.median([r[m] for r in v])) for m in ("wall_s", "frames_s")} for k, v in results.items()}
     from advseg.report.benchmark import md_table, write_report
-    from advseg.provenance import describe_hardware, git_commit, hardware
+    from advseg.provenance import describe_hardware, hardware
 
     n = results["bare"][0]["n"]
     report = {"refused": refused, "runs": results, "median": med, "frames": n, "video": str(video), "shape": list(shape),
-              "threads": args.threads, "agreement": agree, "commit": git_commit(ignore=("benchmarks/",)), "hardware": hardware(),
+              "threads": args.threads, "agreement": agree, "commit": commit, "hardware": hardware(),
               "ckpt": str(ckpt), "target_fps": 30}
     labels = {"checkpoint": "`predict.py ckpt_path=` (PyTorch, checkpoint)",
               "onnx": "`predict.py model=` ONNX Runtime export (fp32)",
