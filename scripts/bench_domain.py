@@ -8,6 +8,9 @@ Recipes:
   quickstart-bce the quickstart of 1eb4bba to 5065793: quickstart-light with Dice + BCE
   quickstart-d4  the quickstart as it now is: quickstart-bce on four encoder stages, a quarter-width decoder
                  ([32,16,8,8]) and the contextual loss on 4x-pooled masks (benchmarks/demo.md)
+  quickstart-d4+dr  quickstart-d4 with augment=domain (the sim-to-real randomisation: gain, TGC, gamma, dynamic
+                 range, speckle size, screen-capture look), chosen after rank.md found the real needle seen once
+                 its frames' contrast is doubled (a screen: seed 0 only)
   quickstart+real  the same with composites rendered like the real recording (speckle-sized PSF, gaps, 3 blends)
   quickstart+real+neg  the same, a quarter of every epoch real needle-free frames (the training sources'
                  train files, empty masks), drawn by hard-negative mining (data.mix mine: true), and
@@ -77,6 +80,11 @@ RECIPES = {
     "quickstart-d4": ["experiment=quickstart", "generator.encoder_depth=4", "generator.decoder_channels=[32,16,8,8]",
                       "loss.terms.contextual.downsample=4", "data.simulate.frames_per_sweep=12",
                       "loss.terms.bce.weight=1.0"],
+    # quickstart-d4 with the sim-to-real intensity randomisation (augment=domain): the real needle is seen by these
+    # models only at twice its recorded contrast (benchmarks/rank.md), so train over a range of scanner settings
+    "quickstart-d4+dr": ["experiment=quickstart", "generator.encoder_depth=4", "generator.decoder_channels=[32,16,8,8]",
+                         "loss.terms.contextual.downsample=4", "data.simulate.frames_per_sweep=12",
+                         "loss.terms.bce.weight=1.0", "augment=domain"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
