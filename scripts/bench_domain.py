@@ -71,20 +71,18 @@ QUICKSTART = ["experiment=quickstart", *FIVE_STAGES, "generator.decoder_channels
 LIGHT_NETWORK = ["experiment=quickstart", *FIVE_STAGES, "generator.decoder_channels=[128,64,32,16,8]",
                  "data.simulate.frames_per_sweep=12"]
 LIGHT = [*LIGHT_NETWORK, "loss.terms.bce.weight=0.0"]
+# The quickstart as it now is: quickstart-bce's frames and losses on four encoder stages, a quarter-width decoder
+# and the contextual loss on 4x-pooled masks.
+D4 = ["experiment=quickstart", "generator.encoder_depth=4", "generator.decoder_channels=[32,16,8,8]",
+      "loss.terms.contextual.downsample=4", "data.simulate.frames_per_sweep=12", "loss.terms.bce.weight=1.0"]
 RECIPES = {
     "quickstart": QUICKSTART,
     "quickstart-light": LIGHT,  # its own data folder: sim.yaml's data.root names the frames per sweep
     "quickstart-bce": [*LIGHT_NETWORK, "loss.terms.bce.weight=1.0"],  # quickstart-light's network and frames
-    # the quickstart as it now is: quickstart-bce's frames and losses on four encoder stages, a quarter-width decoder
-    # and the contextual loss on 4x-pooled masks
-    "quickstart-d4": ["experiment=quickstart", "generator.encoder_depth=4", "generator.decoder_channels=[32,16,8,8]",
-                      "loss.terms.contextual.downsample=4", "data.simulate.frames_per_sweep=12",
-                      "loss.terms.bce.weight=1.0"],
+    "quickstart-d4": D4,
     # quickstart-d4 with the sim-to-real intensity randomisation (augment=domain): the real needle is seen by these
     # models only at twice its recorded contrast (benchmarks/rank.md), so train over a range of scanner settings
-    "quickstart-d4+dr": ["experiment=quickstart", "generator.encoder_depth=4", "generator.decoder_channels=[32,16,8,8]",
-                         "loss.terms.contextual.downsample=4", "data.simulate.frames_per_sweep=12",
-                         "loss.terms.bce.weight=1.0", "augment=domain"],
+    "quickstart-d4+dr": [*D4, "augment=domain"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
