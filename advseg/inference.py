@@ -60,10 +60,9 @@ class ExportedNetwork:
                  low_precision: bool = False):
         """``low_precision`` (an ``fp16=true`` OpenVINO export): let OpenVINO compute in fp16/bf16 where the CPU
         can; otherwise it computes in fp32 (its CPU default is bf16 on CPUs with AVX-512 BF16 or AMX, which
-        moves probabilities by up to 0.05). Calls are thread-safe for every format: OpenVINO gets one infer request
-        per calling thread."""
+        moves probabilities by up to 0.05). Calls are thread-safe for every format: an OpenVINO call takes an infer
+        request of its own from a pool (:meth:`start`)."""
         self.path, self.format = path, fmt
-        self._local = threading.local()
         self._idle: deque = deque()  # OpenVINO infer requests free for :meth:`start`
         self._idle_lock = threading.Lock()
         if fmt == "torchscript" and not trust_torchscript:
@@ -133,11 +132,8 @@ class ExportedNetwork:
     def __call__(self, x: np.ndarray) -> np.ndarray:
         if self.format == "onnx":
             return self._sess.run(None, {"image": x})[0]
-        if self.format == "openvino":
-            request = getattr(self._local, "request", None)
-            if request is None:  # one per thread: a request runs one inference at a time
-                request = self._local.request = self._compiled.create_infer_request()
-            return np.asarray(request.infer({0: x})[0])
+        if self.format == "openvino":  # a request runs one inference at a time: each call takes one of the pool
+            return self.start(x)()
         import torch
 
         with torch.inference_mode():
