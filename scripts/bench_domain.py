@@ -83,6 +83,10 @@ RECIPES = {
     # quickstart-d4 with the sim-to-real intensity randomisation (augment=domain): the real needle is seen by these
     # models only at twice its recorded contrast (benchmarks/rank.md), so train over a range of scanner settings
     "quickstart-d4+dr": [*D4, "augment=domain"],
+    # quickstart-d4 with CLAHE after the resize (data.normalisation=clahe, OpenCV's usual clip 2 and 8 x 8 tiles):
+    # a structure judged against its own neighbourhood, not against the frame's brightest echo (rank.md's
+    # finding that the real needle sits below the frame's top tenth after min-max)
+    "quickstart-d4+clahe": [*D4, "data.normalisation=clahe"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],

@@ -291,3 +291,67 @@ def test_normalising_after_the_resize_equals_normalising_before_it(dtype, mode, 
     flat = np.full(native, 40, dtype)  # one grey level: minmax gives zeros, not a division by zero
     np.testing.assert_allclose(normalise_resized(flat, mode, lambda a: lb.resize(a, p)),
                                lb.resize(normalise(flat, mode), p), atol=2e-6, rtol=0)
+
+
+def _dim_line_beside_a_bright_layer(shape=(200, 260)) -> np.ndarray:
+    """Dark speckle, a faint oblique line in the upper third and a bright band across the lower half:
+    the recording's problem, a needle fainter than a tissue layer elsewhere in the frame."""
+    rng = np.random.default_rng(3)
+    img = rng.normal(22, 4, shape)
+    rr, cc = np.mgrid[: shape[0], : shape[1]]
+    img[np.abs(rr - (20 + 0.25 * cc)) < 1.5] = 60            # the faint line
+    img[np.abs(rr - (140 - 0.1 * cc)) < 8] = 250             # the bright layer
+    return np.clip(img, 0, 255).astype(np.uint8), np.abs(rr - (20 + 0.25 * cc)) < 1.5
+
+
+@pytest.mark.parametrize("native", [(860, 1080), (128, 128)])
+def test_clahe_is_opencvs_clahe_of_the_min_max_frame_at_the_input_size(native):
+    """``clahe`` = cv2 CLAHE (clip 2, 8 x 8 tiles) on the resized min-max frame quantised to 8 bits; the
+    training path (normalise, resize, at_input_size) and the inference path (normalise_resized) agree."""
+    import cv2
+
+    from advseg.data.normalise import at_input_size
+
+    rng = np.random.default_rng(5)
+    img = rng.integers(10, 200, size=native).astype(np.uint8)
+    lb = Letterbox((128, 128), 32)
+    p = lb.params(native)
+    small = lb.resize(normalise(img, "minmax"), p)
+    ref = cv2.createCLAHE(clipLimit=2.0, tileGridSize=(8, 8)).apply(np.rint(small * 255).astype(np.uint8)) / 255.0
+    train = at_input_size(lb.resize(normalise(img, "clahe"), p), "clahe")
+    infer = normalise_resized(img, "clahe", lambda a: lb.resize(a, p))
+    assert train.dtype == infer.dtype == np.float32 and train.shape == ref.shape
+    for got in (train, infer):  # float rounding may move a pixel across one 8-bit level
+        assert np.mean(np.abs(got - ref) < 1e-6) > 0.995 and np.abs(got - ref).max() <= 3 / 255 + 1e-6
+    assert at_input_size(small, "minmax") is small
+
+
+def test_clahe_lifts_a_faint_line_that_min_max_leaves_below_a_bright_layer():
+    img, line = _dim_line_beside_a_bright_layer()
+    minmax, clahe = normalise(img, "minmax"), normalise_resized(img, "clahe", lambda a: a)
+    # min-max: the line at under a quarter of the range, the layer at the top; CLAHE: judged in its own tiles
+    assert np.median(minmax[line]) < 0.25
+    assert np.median(clahe[line]) > 1.5 * np.median(minmax[line])
+    assert np.median(clahe[line]) > np.quantile(clahe, 0.9)
+    assert 0.0 <= clahe.min() and clahe.max() <= 1.0
+
+
+def test_a_clahe_dataset_item_is_the_segmenters_network_input(tmp_path):
+    """Training and deployment see the same pixels: a folder frame through NeedleDataset equals
+    Segmenter.prepare on the native frame, with ``clahe``."""
+    import cv2
+
+    from advseg.data.datamodule import NeedleDataset
+    from advseg.inference import Segmenter
+    from advseg.models import build_generator
+
+    img, line = _dim_line_beside_a_bright_layer((300, 420))
+    for sub, a in (("images", img), ("masks", line.astype(np.uint8) * 255)):
+        (tmp_path / "d" / sub).mkdir(parents=True)
+        cv2.imwrite(str(tmp_path / "d" / sub / "f0.png"), a)
+    lb = Letterbox((128, 128), 32)
+    item = NeedleDataset(tmp_path / "d", ["f0"], lb, normalisation="clahe")[0]["image"][0].numpy()
+    x, _ = Segmenter(build_generator("unet", "resnet18"), lb, normalisation="clahe").prepare(img)
+    diff = np.abs(item - x[0, 0])
+    assert np.mean(diff < 1e-6) > 0.995 and diff.max() <= 3 / 255 + 1e-6
+    assert not np.allclose(item, NeedleDataset(tmp_path / "d", ["f0"], lb)[0]["image"][0].numpy(), atol=0.05)

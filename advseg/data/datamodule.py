@@ -26,7 +26,7 @@ from .format import (
     refuse_evaluation_only,
 )
 from .letterbox import Letterbox
-from .normalise import normalise
+from .normalise import at_input_size, normalise
 from .sampling import EpochSampler, item_seed
 from .splits import load_splits, make_splits, save_splits, sweep_of
 from .unlabelled import UnlabelledFrames, prepare_unlabelled
@@ -47,7 +47,7 @@ class NeedleDataset(Dataset):
     augmented with the mask; ``lookalike_known`` is 0 (and ``lookalike`` empty) for a frame without one.
 
     Order: read -> crop to the imaging field (``crop=auto``) -> normalise -> aspect-preserving
-    resize -> augment (train only) -> pad. A key
+    resize -> the normalisation's input-size step (``clahe``) -> augment (train only) -> pad. A key
     ``epoch * len + index`` (see :class:`EpochSampler`) seeds the augmentation of that item.
     """
 
@@ -90,7 +90,7 @@ class NeedleDataset(Dataset):
         epoch, i = divmod(int(key), len(self.ids))
         img, mask, look = self._read(i)
         p = self.letterbox.params(img.shape)
-        img = self.letterbox.resize(img, p)
+        img = at_input_size(self.letterbox.resize(img, p), self.normalisation)
         mask = self.letterbox.resize(mask.astype(np.float32), p) >= 0.5
         if look is not None:
             look = self.letterbox.resize(look.astype(np.float32), p) >= 0.5

@@ -26,7 +26,7 @@ from .format import (
     refuse_evaluation_only,
 )
 from .letterbox import Letterbox, LetterboxParams
-from .normalise import normalise
+from .normalise import at_input_size, normalise
 from .sampling import item_seed
 
 
@@ -59,7 +59,8 @@ def prepare_unlabelled(root: Path, letterbox: Letterbox, crop: str, normalisatio
             img = find_imaging_region(img).crop(img)
         x = normalise(img, normalisation)
         lp = letterbox.params(x.shape)
-        frames.append((np.ascontiguousarray(letterbox.resize(x, lp), dtype=np.float32), lp))
+        frames.append((np.ascontiguousarray(at_input_size(letterbox.resize(x, lp), normalisation),
+                                            dtype=np.float32), lp))
     if problems:
         raise DatasetError(folder, problems, what=f"{key} folder")
     return frames

@@ -14,7 +14,7 @@ test_fraction: 0.0
 n_folds: null            # k-fold over sweeps: set n_folds and fold=
 fold: null
 seed: ${seed}
-normalisation: minmax    # per-image min-max (the paper's); unit or zscore
+normalisation: minmax    # per-image min-max (the paper's); unit, zscore, or clahe (min-max, then CLAHE at the input size)
 crop: none               # auto: train and infer on the imaging field found inside screen captures
 splits_file: null        # re-run from a saved splits.json
 splits_out: ${paths.output_dir}/splits.json
