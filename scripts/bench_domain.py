@@ -87,6 +87,9 @@ RECIPES = {
     # a structure judged against its own neighbourhood, not against the frame's brightest echo (rank.md's
     # finding that the real needle sits below the frame's top tenth after min-max)
     "quickstart-d4+clahe": [*D4, "data.normalisation=clahe"],
+    # quickstart-d4 with a random display gain versus depth (augment=depth_gain): a needle dimmed together with
+    # the tissue around it, below bright layers at other depths; the labels stay visible, unlike +faint's
+    "quickstart-d4+depthgain": [*D4, "augment=depth_gain"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],

@@ -502,3 +502,29 @@ def test_turned_tissue_turns_its_hard_negative_mask_and_draws_angles_in_the_rang
     angles = [composite_frame(bg, cfg, np.random.default_rng(s), (96, 96)).record["tissue_rotation_deg"]
               for s in range(12)]
     assert all(-40.0 <= a <= 40.0 for a in angles) and np.ptp(angles) > 30.0
+
+
+def test_depth_gain_scales_each_depth_by_its_curve_and_keeps_the_needle_to_tissue_ratio():
+    """DepthGain multiplies every row by one factor from its knots (10^(dB/20)), clipped to [0, 1]: a needle
+    and the tissue beside it keep their ratio, a depth with a -6 dB knot ends at half its grey level."""
+    from advseg.data.augment import build_augmentation
+    from advseg.data.domain import DepthGain
+
+    img = np.full((50, 40), 0.2, np.float32)
+    img[10, 5:35] = 0.6                        # a needle row in the upper part
+    img[40:44] = 0.9                           # a bright layer lower down
+    t = DepthGain(p=1.0)
+    out = t.apply(img, knots=[-6.0, -6.0, 0.0, 0.0])
+    half = 10 ** (-6 / 20)
+    np.testing.assert_allclose(out[0], img[0] * half, rtol=1e-6)
+    np.testing.assert_allclose(out[10, 5:35] / out[10, 0], 3.0, rtol=1e-5)      # ratio kept within the row
+    np.testing.assert_allclose(out[-1], img[-1], rtol=1e-6)                     # 0 dB at the bottom
+    assert t.apply(img, knots=[12.0] * 4).max() == 1.0 and out.dtype == np.float32
+    aug = build_augmentation([{"name": "DepthGain", "gain_db": [-9.0, 3.0], "p": 1.0}], seed=0)
+    draws = []
+    for s in (1, 1, 2):
+        aug.set_random_seed(s)
+        draws.append(aug(image=img)["image"])
+    assert np.array_equal(draws[0], draws[1]) and not np.array_equal(draws[0], draws[2])
+    ratio = draws[2][:, 0] / img[:, 0]
+    assert ratio.min() >= 10 ** (-9 / 20) - 1e-6 and ratio.max() <= 10 ** (3 / 20) + 1e-6

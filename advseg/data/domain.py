@@ -38,6 +38,27 @@ class TimeGainCompensation(ImageOnlyTransform):
         return np.clip(img + curve[:, None].astype(img.dtype), 0, 1)
 
 
+class DepthGain(ImageOnlyTransform):
+    """A smooth random display gain versus depth, multiplying grey levels: ``x' = clip(x * 10^(g(z)/20))``.
+
+    Unlike :class:`TimeGainCompensation` (a shift of the log display) it scales a depth band's needle
+    and the tissue around it together, so a needle stays as visible against its neighbours while its
+    grey level falls below bright structures at other depths, as a near-field needle over a bright
+    deeper layer does on a real screen. ``gain_db`` bounds each knot's amplitude gain."""
+
+    def __init__(self, gain_db: tuple[float, float] = (-9.0, 3.0), n_knots: int = 4, p: float = 0.5):
+        super().__init__(p=p)
+        self.gain_db, self.n_knots = tuple(gain_db), int(n_knots)
+
+    def get_params(self) -> dict[str, Any]:
+        return {"knots": [self.py_random.uniform(*self.gain_db) for _ in range(self.n_knots)]}
+
+    def apply(self, img: np.ndarray, knots: list[float], **params: Any) -> np.ndarray:
+        z = np.linspace(0, 1, img.shape[0])
+        factor = 10.0 ** (np.interp(z, np.linspace(0, 1, len(knots)), knots) / 20.0)
+        return np.clip(img * factor[:, None].astype(img.dtype), 0, 1)
+
+
 class DynamicRange(ImageOnlyTransform):
     """Re-compress with another dynamic range: ``x' = 1 + (x - 1) * ratio`` (white stays white)."""
 
@@ -161,4 +182,4 @@ def seeded_usaugment(cls: type) -> type:
     return Seeded
 
 
-LOCAL_TRANSFORMS = {c.__name__: c for c in (TimeGainCompensation, DynamicRange, SpeckleSize, ScreenCapture)}
+LOCAL_TRANSFORMS = {c.__name__: c for c in (TimeGainCompensation, DepthGain, DynamicRange, SpeckleSize, ScreenCapture)}
