@@ -90,6 +90,9 @@ RECIPES = {
     # quickstart-d4 with a random display gain versus depth (augment=depth_gain): a needle dimmed together with
     # the tissue around it, below bright layers at other depths; the labels stay visible, unlike +faint's
     "quickstart-d4+depthgain": [*D4, "augment=depth_gain"],
+    # both: each moved the real needle's threshold-free score on its own seed-0 screen (rank: touched frames with
+    # clahe, pixel AUC with depth_gain), neither enough
+    "quickstart-d4+clahe+depthgain": [*D4, "data.normalisation=clahe", "augment=depth_gain"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
