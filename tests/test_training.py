@@ -398,3 +398,55 @@ def test_every_supervised_is_checked_before_training(sim_dataset, tmp_path):
                               text=True, cwd=tmp_path, env={**__import__("os").environ, "NO_ALBUMENTATIONS_UPDATE": "1"})
         assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and words in proc.stderr, proc.stderr
         assert not (tmp_path / "bad" / "checkpoints").exists()
+
+
+def test_weight_average_is_the_ema_of_every_generator_step_and_what_a_checkpoint_serves(sim_dataset, tmp_path):
+    """optim.ema_decay: a step of the average is lerp(avg, raw, 1 - min(decay, (1+n)/(10+n))) per tensor; the
+    saved generator.* is the average (inference reads it), generator_avg.* the raw weights, and loading the
+    checkpoint puts them back where they were."""
+    from advseg.inference import Segmenter
+
+    module = build_module(make_cfg(tmp_path / "m", sim_dataset, "optim.ema_decay=0.5"), (64, 64))
+    before = {k: v.clone() for k, v in module.generator_avg.state_dict().items()}
+    with torch.no_grad():
+        for p in module.generator.parameters():
+            p.add_(1.0)
+    module._update_average()  # n = 1: keep min(0.5, 2/11)
+    keep = 2 / 11
+    raw = module.generator.state_dict()
+    for k, v in module.generator_avg.state_dict().items():
+        if v.is_floating_point():
+            torch.testing.assert_close(v, keep * before[k] + (1 - keep) * raw[k])
+    assert int(module.ema_updates) == 1
+    ckpt = {"state_dict": dict(module.state_dict())}
+    module.on_save_checkpoint(ckpt)
+    w = "decoder.blocks.0.conv1.0.weight"
+    assert torch.equal(ckpt["state_dict"][f"generator.{w}"], module.generator_avg.state_dict()[w])
+    assert torch.equal(ckpt["state_dict"][f"generator_avg.{w}"], module.generator.state_dict()[w])
+
+    out = tmp_path / "run"
+    train(make_cfg(out, sim_dataset, "optim.ema_decay=0.9", "phases.supervised_epochs=1", "phases.adversarial_epochs=1",
+                   "trainer.limit_train_batches=3", "trainer.limit_val_batches=2", "logger=none"))
+    saved = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)["state_dict"]
+    assert int(saved["ema_updates"]) == 6  # 3 supervised + 3 adversarial generator steps; D steps do not count
+    assert not torch.equal(saved[f"generator.{w}"], saved[f"generator_avg.{w}"])
+    loaded = AdvSegModule.load_from_checkpoint(out / "checkpoints" / "last.ckpt", map_location="cpu")
+    torch.testing.assert_close(loaded.generator_avg.state_dict()[w], saved[f"generator.{w}"])
+    torch.testing.assert_close(loaded.generator.state_dict()[w], saved[f"generator_avg.{w}"])
+    seg = Segmenter.from_checkpoint(out / "checkpoints" / "last.ckpt")
+    torch.testing.assert_close(seg.generator.state_dict()[w], saved[f"generator.{w}"])
+
+
+def test_resume_with_a_weight_average_matches_the_uninterrupted_run(sim_dataset, tmp_path):
+    common = ("optim.ema_decay=0.8", "phases.supervised_epochs=1", "phases.adversarial_epochs=2",
+              "trainer.limit_train_batches=2", "trainer.limit_val_batches=2", "logger=none")
+    full, cut, resumed = tmp_path / "full", tmp_path / "cut", tmp_path / "resumed"
+    train(make_cfg(full, sim_dataset, *common))
+    train(make_cfg(cut, sim_dataset, *common, "trainer.max_epochs=2"))
+    train(make_cfg(resumed, sim_dataset, *common, f"ckpt_path={cut / 'checkpoints' / 'last.ckpt'}"))
+    assert _metrics(resumed)["final"]["iou"] == pytest.approx(_metrics(full)["final"]["iou"], rel=1e-6, abs=1e-9)
+    ga = torch.load(full / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)["state_dict"]
+    gb = torch.load(resumed / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)["state_dict"]
+    assert any(k.startswith("generator_avg.") for k in ga) and ga.keys() == gb.keys()
+    for k in ga:
+        torch.testing.assert_close(ga[k], gb[k], rtol=1e-5, atol=1e-6)

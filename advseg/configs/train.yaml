@@ -40,6 +40,9 @@ optim:                     # any torch.optim class per phase: optim.supervised._
   generator: {_target_: torch.optim.Adam, lr: 5.0e-5, betas: [0.5, 0.999], weight_decay: 0.0}
   discriminator: {_target_: torch.optim.Adam, lr: 1.0e-5, betas: [0.5, 0.999], weight_decay: 0.0}
   grad_clip: 0.0           # gradient-norm clipping inside the manual steps (0 = off)
+  # Exponential moving average of the generator's weights after every generator step (0 = off): validation, best.ckpt
+  # and every consumer of a checkpoint's generator.* weights use the average; the raw weights resume training.
+  ema_decay: 0.0
 
 val:
   threshold: 0.5

@@ -16,6 +16,7 @@ phase is a function of ``current_epoch``, so checkpoints and resumption work on 
 
 from __future__ import annotations
 
+import copy
 import math
 import random
 from typing import Any
@@ -88,6 +89,11 @@ class AdvSegModule(pl.LightningModule):
         self.adversarial_epochs = int(phases.get("adversarial_epochs", 40))
         self.g_steps, self.d_steps = int(phases.get("g_steps", 1)), int(phases.get("d_steps", 1))
         self.grad_clip = float(optim.get("grad_clip") or 0.0)
+        self.ema_decay = float(optim.get("ema_decay") or 0.0)
+        # The averaged generator validates and is what a checkpoint's generator.* holds (on_save_checkpoint).
+        self.generator_avg = copy.deepcopy(self.generator).requires_grad_(False) if self.ema_decay > 0 else None
+        if self.generator_avg is not None:
+            self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
         self.val_cfg = {"threshold": 0.5, "n_overlays": 4, "loss": None, **(val or {})}
         # The validation loss costs a second pass of every loss term (VGG19 features for CL) per
         # validation batch; computed when asked for or monitored (val.loss: null = only then).
@@ -174,7 +180,7 @@ class AdvSegModule(pl.LightningModule):
             return f"the last checkpoint ({last}, end of an earlier epoch) was saved before it"
         return "no checkpoint was saved yet"
 
-    def _update(self, opt, loss: torch.Tensor, params) -> None:
+    def _update(self, opt, loss: torch.Tensor, params, generator: bool = True) -> None:
         opt.zero_grad(set_to_none=True)
         self.manual_backward(loss)
         if self.grad_clip > 0:
@@ -183,6 +189,27 @@ class AdvSegModule(pl.LightningModule):
         for sched, o in zip(self.lr_schedulers(), self.optimizers()):
             if o is opt and steps_per_batch(sched):
                 sched.step()
+        if generator and self.generator_avg is not None:
+            self._update_average()
+
+    @torch.no_grad()
+    def _update_average(self) -> None:
+        """One EMA step of every generator tensor; the decay ramps up as (1 + n) / (10 + n) over the first steps
+        so that the average does not keep the initial weights for hundreds of steps."""
+        self.ema_updates += 1
+        n = int(self.ema_updates)
+        keep = min(self.ema_decay, (1 + n) / (10 + n))
+        current = self.generator.state_dict()
+        for k, v in self.generator_avg.state_dict().items():
+            if v.is_floating_point():
+                v.lerp_(current[k], 1.0 - keep)
+            else:  # batch-norm step counters
+                v.copy_(current[k])
+
+    @property
+    def evaluated_generator(self) -> nn.Module:
+        """The generator validation scores and checkpoints export: the weight average when ``optim.ema_decay > 0``."""
+        return self.generator if self.generator_avg is None else self.generator_avg
 
     def training_step(self, batch: dict, batch_idx: int) -> None:
         target = None
@@ -229,7 +256,7 @@ class AdvSegModule(pl.LightningModule):
                 fake_logits = torch.cat([fake_logits, fake_t])
             d_loss = discriminator_loss(real_logits, fake_logits, self.real_label)
             self._check_finite({"discriminator": d_loss})
-            self._update(opt_d, d_loss, self.discriminator.parameters())
+            self._update(opt_d, d_loss, self.discriminator.parameters(), generator=False)
             self.untoggle_optimizer(opt_d)
         logs = {f"train/{k}": v.detach() for k, v in parts.items()}
         logs.update({"train/seg": seg.detach(), "train/adversarial": adv.detach(), "train/d_loss": d_loss.detach(),
@@ -266,7 +293,7 @@ class AdvSegModule(pl.LightningModule):
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         x, y = self._inputs(batch)
-        logits = self.generator(x)
+        logits = self.evaluated_generator(x)
         if self.val_loss:
             total, _ = self.seg_loss(logits, y)
             self.log("val/loss", total, on_epoch=True, batch_size=x.shape[0], sync_dist=True)
@@ -307,6 +334,7 @@ class AdvSegModule(pl.LightningModule):
         state = checkpoint.get("state_dict", {})
         for k in [k for k in state if k.startswith("seg_loss.")]:
             del state[k]
+        _swap_average(state)
         name, keys, pos, has_gauss, cached = np.random.get_state()
         # Plain tensors and numbers only, so the checkpoint loads with torch.load(weights_only=True).
         checkpoint["advseg_rng"] = {"torch": torch.get_rng_state(),
@@ -316,6 +344,7 @@ class AdvSegModule(pl.LightningModule):
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         state = checkpoint.setdefault("state_dict", {})
+        _swap_average(state)
         kept = without_pruned(self.generator, state, "generator.")
         for k in set(state) - set(kept):  # unused encoder stages of a checkpoint written before they were pruned
             del state[k]
@@ -328,6 +357,18 @@ class AdvSegModule(pl.LightningModule):
             np.random.set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, cached))
             *state, version = rng["python"]
             random.setstate((version, tuple(state), None))
+
+
+def _swap_average(state: dict) -> None:
+    """Exchange ``generator.*`` and ``generator_avg.*`` in a state dict (its own inverse).
+
+    Saved, a checkpoint's ``generator.*`` is the weight average, so inference, export, ``generator.init``
+    and every script reading ``generator.*`` use the averaged network; ``generator_avg.*`` holds the raw
+    training weights, which resuming puts back into the generator."""
+    avg = [k for k in state if k.startswith("generator_avg.")]
+    for k in avg:
+        raw = "generator." + k[len("generator_avg."):]
+        state[k], state[raw] = state[raw], state[k]
 
 
 def load_generator_weights(module: nn.Module, path: str) -> dict[str, Any]:

@@ -106,6 +106,7 @@ def validate_train_config(cfg: DictConfig) -> None:
         if "lr" in node:
             check_number(f"optim.{phase}.lr", node["lr"], low=0.0, low_open=True)
     check_number("optim.grad_clip", select(cfg, "optim.grad_clip", 0.0), low=0.0)
+    check_number("optim.ema_decay", select(cfg, "optim.ema_decay", 0.0), low=0.0, high=0.9999)
     check_number("val.threshold", select(cfg, "val.threshold", 0.5), low=0.0, high=1.0, low_open=True)
     every = select(cfg, "val.every_supervised", 1)
     check_number("val.every_supervised", every, low=1, integer=True)
