@@ -93,6 +93,9 @@ RECIPES = {
     # both: each moved the real needle's threshold-free score on its own seed-0 screen (rank: touched frames with
     # clahe, pixel AUC with depth_gain), neither enough
     "quickstart-d4+clahe+depthgain": [*D4, "data.normalisation=clahe", "augment=depth_gain"],
+    # the depth gain with +neg's mined real negatives (the one change that brought false needles under 0.10): the
+    # depth-gain screen ranked the real needle above the background but lifted the real tissue lines with it
+    "quickstart-d4+depthgain+neg": [*D4, "augment=depth_gain", "loss.terms.dice.reduction=batch"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
