@@ -437,6 +437,7 @@ def test_weight_average_is_the_ema_of_every_generator_step_and_what_a_checkpoint
     torch.testing.assert_close(seg.generator.state_dict()[w], saved[f"generator.{w}"])
 
 
+@pytest.mark.slow  # three short runs; the swap on load is also checked by the test above
 def test_resume_with_a_weight_average_matches_the_uninterrupted_run(sim_dataset, tmp_path):
     common = ("optim.ema_decay=0.8", "phases.supervised_epochs=1", "phases.adversarial_epochs=2",
               "trainer.limit_train_batches=2", "trainer.limit_val_batches=2", "logger=none")
