@@ -418,6 +418,16 @@ def test_weight_average_is_the_ema_of_every_generator_step_and_what_a_checkpoint
         if v.is_floating_point():
             torch.testing.assert_close(v, keep * before[k] + (1 - keep) * raw[k])
     assert int(module.ema_updates) == 1
+    module.ema_updates.fill_(20)  # n = 21: the ramp (22/31) is past the decay, which caps it
+    before = {k: v.clone() for k, v in module.generator_avg.state_dict().items()}
+    with torch.no_grad():
+        for p in module.generator.parameters():
+            p.add_(1.0)
+    module._update_average()
+    raw = module.generator.state_dict()
+    for k, v in module.generator_avg.state_dict().items():
+        if v.is_floating_point():
+            torch.testing.assert_close(v, 0.5 * before[k] + 0.5 * raw[k])
     ckpt = {"state_dict": dict(module.state_dict())}
     module.on_save_checkpoint(ckpt)
     w = "decoder.blocks.0.conv1.0.weight"

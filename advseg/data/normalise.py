@@ -53,13 +53,18 @@ def normalise_resized(img: np.ndarray, mode: str, resize: Callable[[np.ndarray],
     ``unit`` and ``minmax`` are one affine map per frame, so they commute with such a resize: the map runs
     on the small frame (equal to float rounding) and the extremes come from the integer frame, about
     5 ms less per 1080 x 860 frame than normalising every native pixel. ``zscore`` does not commute."""
+    return at_input_size(_resized(img, mode, resize), mode)
+
+
+def _resized(img: np.ndarray, mode: str, resize: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """``resize(normalise(img, mode))``, the affine map after the resize where it commutes with it."""
     if mode not in ("unit", "minmax", "clahe") or img.ndim != 2 or img.dtype not in (np.uint8, np.uint16):
-        return at_input_size(resize(normalise(img, mode)), mode)
+        return resize(normalise(img, mode))
     if mode == "unit":
         lo, hi = 0.0, full_scale(img.dtype)
     else:
         lo, hi = cv2.minMaxLoc(img)[:2]
     small = resize(img.astype(np.float32))
     if hi <= lo:
-        return at_input_size(np.zeros_like(small), mode)
-    return at_input_size((small - np.float32(lo)) * np.float32(1.0 / (hi - lo)), mode)
+        return np.zeros_like(small)
+    return (small - np.float32(lo)) * np.float32(1.0 / (hi - lo))

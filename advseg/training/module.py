@@ -197,14 +197,15 @@ class AdvSegModule(pl.LightningModule):
         """One EMA step of every generator tensor; the decay ramps up as (1 + n) / (10 + n) over the first steps
         so that the average does not keep the initial weights for hundreds of steps."""
         self.ema_updates += 1
-        n = int(self.ema_updates)
-        keep = min(self.ema_decay, (1 + n) / (10 + n))
-        current = self.generator.state_dict()
-        for k, v in self.generator_avg.state_dict().items():
-            if v.is_floating_point():
-                v.lerp_(current[k], 1.0 - keep)
+        n = self.ema_updates.to(torch.float32)
+        move = 1.0 - torch.clamp((1.0 + n) / (10.0 + n), max=self.ema_decay)  # on the device: no host sync a step
+        for avg, cur in zip(self.generator_avg.parameters(), self.generator.parameters()):
+            avg.lerp_(cur, move)
+        for avg, cur in zip(self.generator_avg.buffers(), self.generator.buffers()):
+            if avg.is_floating_point():
+                avg.lerp_(cur, move)
             else:  # batch-norm step counters
-                v.copy_(current[k])
+                avg.copy_(cur)
 
     @property
     def evaluated_generator(self) -> nn.Module:
