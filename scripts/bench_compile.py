@@ -2,7 +2,7 @@
 
 The quickstart's generator (``make demo``'s network) and its phase-1 losses (Dice + BCE + the contextual
 loss) on a batch of its shape, with Adam: eager, then ``torch.compile`` of the generator (its first steps
-include the compilation), then eager again to bracket the host's drift. The saving for one ``make demo`` is
+include the compilation, into an empty cache as on a fresh clone), then eager again to bracket the host's drift. The saving for one ``make demo`` is
 (eager - compiled) x its optimiser steps, less the compilation.
 
     python scripts/bench_compile.py [--steps 15] [--threads 2] [--out benchmarks]
@@ -13,13 +13,18 @@ Results go to ``<out>/compile.md`` and ``.json`` (written whole; the "## Comment
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import tempfile
 import time
 from pathlib import Path
 
-import torch
+# An empty inductor cache, so the compilation timed is the one a fresh clone pays (a warm cache takes seconds).
+os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench_compile_inductor_")
 
-from advseg.report.benchmark import md_table, produced_by, provenance, write_report
+import torch  # noqa: E402
+
+from advseg.report.benchmark import md_table, produced_by, provenance, write_report  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 WARMUP = 3  # steps before timing; the compiled generator compiles in the first
@@ -96,7 +101,8 @@ def main() -> None:
         "# torch.compile for the quickstart's training step", "",
         f"{produced_by(res)} Torch {res['torch']}, batch {list(x.shape)}.", "",
         "The quickstart's phase-1 step (its generator, Dice + BCE + contextual loss, Adam; `make demo`'s network), "
-        f"median of {args.steps} steps after {WARMUP}; the compiled generator compiles during its first steps.", "",
+        f"median of {args.steps} steps after {WARMUP}; the compiled generator compiles during its first steps, "
+        "into an empty inductor cache.", "",
         *table, "",
         f"Compilation: {compile_s:.1f} s. Per `make demo` ({steps_per_run} optimiser steps): "
         f"{res['saving_per_demo_s']:+.1f} s saved (negative: compiling costs more than it saves).", ""])
