@@ -96,6 +96,10 @@ RECIPES = {
     # the depth gain with +neg's mined real negatives (the one change that brought false needles under 0.10): the
     # depth-gain screen ranked the real needle above the background but lifted the real tissue lines with it
     "quickstart-d4+depthgain+neg": [*D4, "augment=depth_gain", "loss.terms.dice.reduction=batch"],
+    # quickstart-d4 with needles from 18G to 25G (1.27-0.51 mm; the default 18-22G) in both the simulated and the
+    # composite frames, simulated into its own folder: the real shaft's echo is about 1 px at 128 px
+    "quickstart-d4+thin": [*D4, "sim.needle.gauge=[18,25]",
+                           "data.root=${paths.data_dir}/quickstart-d4-thin-seed${data.simulate.seed}"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
