@@ -2,8 +2,8 @@
 
 The quickstart's generator (``make demo``'s network) and its phase-1 losses (Dice + BCE + the contextual
 loss) on a batch of its shape, with Adam: eager, then ``torch.compile`` of the generator (its first steps
-include the compilation, into an empty cache as on a fresh clone), then eager again to bracket the host's drift. The saving for one ``make demo`` is
-(eager - compiled) x its optimiser steps, less the compilation.
+include the compilation, into an empty cache as on a fresh clone), then eager again to bracket the host's
+drift. The saving for one ``make demo`` is (eager - compiled) x its optimiser steps, less the compilation.
 
     python scripts/bench_compile.py [--steps 15] [--threads 2] [--out benchmarks]
 
@@ -31,8 +31,9 @@ WARMUP = 3  # steps before timing; the compiled generator compiles in the first
 
 
 def quickstart_step(work: Path):
-    """The quickstart module's phase-1 step (generator, its losses, Adam) and its steps per ``make demo``."""
+    """The quickstart module, a batch of its shape and its optimiser steps per ``make demo``."""
     from advseg.config import compose_config
+    from advseg.data.splits import make_splits
     from advseg.jobs.schemas import register_schemas
     from advseg.training.run import build_module
 
@@ -46,9 +47,11 @@ def quickstart_step(work: Path):
              "mask": torch.zeros(int(cfg.data.batch_size), 1, h, w)}
     batch["mask"][:, :, h // 2 - 1:h // 2 + 1, w // 4:3 * w // 4] = 1.0  # a thin horizontal shaft
     x, y = module._inputs(batch)
-    frames = int(cfg.data.simulate.n_sweeps) * int(cfg.data.simulate.frames_per_sweep)
+    sim = cfg.data.simulate
+    sweeps = {f"{s}_{f}": str(s) for s in range(int(sim.n_sweeps)) for f in range(int(sim.frames_per_sweep))}
+    train = make_splits(sweeps, float(cfg.data.val_fraction), float(cfg.data.test_fraction))["train"]
     epochs = int(cfg.phases.supervised_epochs) + int(cfg.phases.adversarial_epochs)
-    return module, x, y, epochs, frames
+    return module, x, y, epochs * (len(train) // int(cfg.data.batch_size))
 
 
 def time_steps(module, gen, x, y, steps: int) -> tuple[float, float]:
@@ -80,7 +83,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    module, x, y, epochs, frames = quickstart_step(ROOT / "outputs" / "bench_compile")
+    module, x, y, steps_per_run = quickstart_step(ROOT / "outputs" / "bench_compile")
     rows = {}
     for name, gen in (("eager", module.generator), ("torch.compile", torch.compile(module.generator)),
                       ("eager again", module.generator)):
@@ -90,8 +93,6 @@ def main() -> None:
     eager = (rows["eager"]["median_step_s"] + rows["eager again"]["median_step_s"]) / 2
     comp = rows["torch.compile"]
     compile_s = comp["first_steps_s"] - WARMUP * comp["median_step_s"]
-    # the demo's steps: its training split (80 % of the simulated frames) in batches, every epoch
-    steps_per_run = epochs * int(0.8 * frames) // int(x.shape[0])
     res = {**provenance("scripts/bench_compile.py", threads=torch.get_num_threads()), "torch": torch.__version__,
            "batch_shape": list(x.shape), "rows": rows, "compile_s": compile_s, "steps_per_demo": steps_per_run,
            "saving_per_demo_s": (eager - comp["median_step_s"]) * steps_per_run - compile_s}
