@@ -81,6 +81,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks")
     args = ap.parse_args()
+    for key in ("steps", "threads"):
+        if getattr(args, key) < 1:
+            ap.error(f"--{key}={getattr(args, key)}: must be at least 1")
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     module, x, y, steps_per_run = quickstart_step(ROOT / "outputs" / "bench_compile")
