@@ -44,3 +44,40 @@ def test_a_non_editable_install_runs_its_console_scripts_from_another_folder(tmp
         assert proc.returncode == 0, proc.stderr[-2000:]
         assert "== Configuration groups ==" in proc.stdout
     assert (site / "advseg" / "configs" / "suites" / "table1_quick.yaml").is_file()
+
+
+def test_a_verb_composes_its_config_once_and_runs_as_a_hydra_job(tmp_path, monkeypatch):
+    """One composition per command (Hydra's own ``main`` adds two, about 0.2 s each), and the job still gets
+    what Hydra gives it: its output folder made, ``HydraConfig`` set, the config without its ``hydra`` node."""
+    import types
+
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+    from hydra.core.hydra_config import HydraConfig
+
+    from advseg.cli.entry import main
+
+    loads = []
+    original = ConfigLoaderImpl.load_configuration
+    monkeypatch.setattr(ConfigLoaderImpl, "load_configuration",
+                        lambda self, *a, **k: loads.append(1) or original(self, *a, **k))
+    seen = {}
+
+    def job(cfg):
+        seen.update(src=cfg.src, hydra_node="hydra" in cfg, folder=Path(HydraConfig.get().runtime.output_dir),
+                    overrides=list(HydraConfig.get().overrides.task))
+        assert seen["folder"].is_dir()
+        return 7
+
+    monkeypatch.setitem(sys.modules, "advseg_test_job", types.SimpleNamespace(job=job))
+    out = tmp_path / "a" / "run"
+    monkeypatch.setattr(sys, "argv", ["predict.py", "src=clip.mp4", f"paths.output_dir={out}"])
+    main("predict", "advseg_test_job:job")
+    assert len(loads) == 1
+    assert seen == {"src": "clip.mp4", "hydra_node": False, "folder": out,
+                    "overrides": ["src=clip.mp4", f"paths.output_dir={out}"]}
+    # a bad value is still one line and exit 2, with nothing composed twice and no folder made
+    loads.clear()
+    monkeypatch.setattr(sys, "argv", ["predict.py", "nope=1", f"paths.output_dir={tmp_path / 'b'}"])
+    with pytest.raises(SystemExit) as stop:
+        main("predict", "advseg_test_job:job")
+    assert stop.value.code == 2 and len(loads) == 1 and not (tmp_path / "b").exists()

@@ -1,4 +1,4 @@
-"""The one entry point of every verb: compose (bad overrides: one line, exit 2), run, report errors.
+"""The one entry point of every verb: compose once (bad overrides: one line, exit 2), run as a Hydra job, report errors.
 
 ``scripts/<verb>.py`` and the ``advseg-<verb>`` console scripts call :func:`advseg.cli.console.run` (the verb table).
 """
@@ -42,30 +42,45 @@ def one_line(e: BaseException) -> str:
     return " ".join(text.split())
 
 
-def precheck(config_name: str, overrides: list[str]) -> list[Path]:
-    """Compose once with the compose API so that a bad override is one line and exit 2, not Hydra's page.
+def compose_run(config_name: str, overrides: list[str]) -> tuple[Any, Any]:
+    """Hydra's app and the verb's composed config (its ``hydra`` node included), composed once.
 
-    Returns the output folder and those of its parents that do not exist yet (Hydra creates them before
-    the verb runs), absolute, the folder first; empty when it exists.
+    A bad override or value is one line and exit 2, not Hydra's page. Hydra's own ``main`` composes twice more
+    (once for the run mode, once for the run), about 0.2 s each on a 2-core CPU; :func:`main` runs the job on
+    this one config instead.
     """
-    from hydra import compose, initialize_config_dir
+    from hydra._internal.hydra import Hydra
+    from hydra._internal.utils import create_automatic_config_search_path
     from hydra.errors import HydraException
+    from hydra.types import RunMode
     from omegaconf.errors import OmegaConfBaseException
 
     try:
-        with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-            cfg = compose(config_name, overrides=overrides)
+        app = Hydra.create_main_hydra2(task_name=config_name,
+                                       config_search_path=create_automatic_config_search_path(None, None, str(CONFIG_DIR)))
+        cfg = app.compose_config(config_name, overrides=overrides, run_mode=RunMode.RUN)
     except (HydraException, OmegaConfBaseException, ValueError) as e:
         cause = e.__cause__ or e.__context__
         detail = f": {one_line(cause).split(' full_key:')[0]}" if cause is not None and str(cause) not in str(e) else ""
         msg = (one_line(e) + detail).replace(" Set the environment variable HYDRA_FULL_ERROR=1 for a complete stack trace.", "")
+        _clear_hydra()
         print(f"error: {msg}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
+    return app, cfg
+
+
+def precheck(config_name: str, cfg: Any) -> list[Path]:
+    """The verb's light checks on its composed config (bad settings: one line, exit 2, before the heavy imports).
+
+    Returns the output folder and those of its parents that do not exist yet (Hydra creates them before
+    the verb runs), absolute, the folder first; empty when it exists.
+    """
     if config_name in LIGHT_CHECKS:
         module, _, name = LIGHT_CHECKS[config_name].partition(":")
         try:
             getattr(importlib.import_module(module), name)(cfg)
         except ValueError as e:  # ConfigError: the key and the value
+            _clear_hydra()
             print(f"error: {one_line(e)}", file=sys.stderr)
             sys.exit(EXIT_BAD_INPUT)
     try:
@@ -76,6 +91,7 @@ def precheck(config_name: str, overrides: list[str]) -> list[Path]:
         return []
     problem = _cannot_create(out)
     if problem:
+        _clear_hydra()
         print(f"error: paths.output_dir={out}: cannot be created ({problem})", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
     return missing_folders(out)
@@ -136,18 +152,49 @@ def run_verb(target: str, cfg: Any, created: list[Path] | None = None) -> Any:
         sys.exit(EXIT_BAD_INPUT)
 
 
+def _clear_hydra() -> None:
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+
+
+def run_composed(app: Any, config_name: str, cfg: Any, target: str, missing: list[Path]) -> Any:
+    """Run ``target`` as Hydra's ``main`` runs a job (logging, output folder, ``HydraConfig``, callbacks), on ``cfg``."""
+    from hydra._internal.callbacks import Callbacks
+    from hydra.core.utils import configure_log, run_job
+    from hydra.types import HydraContext, RunMode
+
+    try:
+        configure_log(cfg.hydra.hydra_logging, cfg.hydra.verbose)
+        cfg.hydra.mode = RunMode.RUN
+        callbacks = Callbacks(cfg)
+        callbacks.on_run_start(config=cfg, config_name=config_name)
+        ret = run_job(hydra_context=HydraContext(config_loader=app.config_loader, callbacks=callbacks),
+                      task_function=lambda task_cfg: run_verb(target, task_cfg, made_by_hydra(missing)),
+                      config=cfg, job_dir_key="hydra.run.dir", job_subdir_key=None)
+        callbacks.on_run_end(config=cfg, config_name=config_name, job_return=ret)
+        return ret.return_value  # raises the verb's exception, as Hydra's main does
+    finally:
+        _clear_hydra()
+
+
 def main(config_name: str, target: str) -> None:
     """Compose ``configs/<config_name>.yaml`` from the command line and run ``target`` on it."""
-    import hydra
-
     register_schemas()
     args = sys.argv[1:]
-    missing: list[Path] = []
-    if not any(a.startswith("-") for a in args):  # --cfg, --multirun, ...: Hydra's own handling
-        missing = precheck(config_name, args)
+    if not any(a.startswith("-") for a in args):
+        from hydra.types import RunMode
 
-    @hydra.main(config_path=str(CONFIG_DIR), config_name=config_name, version_base="1.3")
+        app, cfg = compose_run(config_name, args)
+        if cfg.hydra.mode != RunMode.MULTIRUN:
+            run_composed(app, config_name, cfg, target, precheck(config_name, cfg))
+            return
+        _clear_hydra()  # a config that asks for a multirun: Hydra's own sweep
+
+    import hydra
+
+    @hydra.main(config_path=str(CONFIG_DIR), config_name=config_name, version_base="1.3")  # --cfg, --multirun, ...
     def _main(cfg):
-        return run_verb(target, cfg, made_by_hydra(missing))
+        return run_verb(target, cfg)
 
     _main()
