@@ -16,7 +16,6 @@ import argparse
 import os
 import statistics
 import tempfile
-import time
 from pathlib import Path
 
 # An empty inductor cache, so the compilation timed is the one a fresh clone pays (a warm cache takes seconds).
@@ -24,7 +23,7 @@ os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench_compile_i
 
 import torch  # noqa: E402
 
-from advseg.report.benchmark import md_table, produced_by, provenance, write_report  # noqa: E402
+from advseg.report.benchmark import md_table, produced_by, provenance, timed_calls, write_report  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 WARMUP = 3  # steps before timing; the compiled generator compiles in the first
@@ -63,15 +62,7 @@ def time_steps(module, gen, x, y, steps: int) -> tuple[float, float]:
         module.seg_loss(gen(x), y)[0].backward()
         opt.step()
 
-    t0 = time.perf_counter()
-    for _ in range(WARMUP):
-        step()
-    warm = time.perf_counter() - t0
-    ts = []
-    for _ in range(steps):
-        t = time.perf_counter()
-        step()
-        ts.append(time.perf_counter() - t)
+    warm, ts = timed_calls(step, steps, WARMUP)
     return warm, statistics.median(ts)
 
 

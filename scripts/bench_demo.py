@@ -30,7 +30,6 @@ import json
 import os
 import pstats
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -100,16 +99,6 @@ def _commit(src: Path) -> str:
 
 
 # -- part 2: the breakdown (run in a subprocess per recipe and ISA) --------------------------------
-def _median_time(fn, n: int) -> float:
-    fn()  # warm-up: allocator, oneDNN primitive caches
-    ts = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
-
-
 def breakdown(recipe: str, work: Path, steps: int) -> dict:
     import torch
 
@@ -119,6 +108,7 @@ def breakdown(recipe: str, work: Path, steps: int) -> dict:
     from advseg.sim import SimConfig, simulate_spec
     from advseg.provenance import hardware
     from advseg.jobs.schemas import register_schemas
+    from advseg.report.benchmark import median_seconds
     from advseg.training.run import build_datamodule, build_module
 
     register_schemas()
@@ -188,7 +178,7 @@ def breakdown(recipe: str, work: Path, steps: int) -> dict:
         discriminator_loss(module._d(real, x), module._d(fake, x)).backward()
         opt_d.step()
 
-    t_dice, t_full, t_adv, t_cl, t_d = (_median_time(f, steps) for f in (step_dice, step_full, step_adversarial,
+    t_dice, t_full, t_adv, t_cl, t_d = (median_seconds(f, steps) for f in (step_dice, step_full, step_adversarial,
                                                                          step_contextual, step_discriminator))
     with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as tp:
         for _ in range(3):
@@ -209,9 +199,9 @@ def breakdown(recipe: str, work: Path, steps: int) -> dict:
                 mstats.update(torch.sigmoid(gen(vx)), vy)
         gen.train()
 
-    val_s = _median_time(validate, 1)
+    val_s = median_seconds(validate, 1)
     ck = work / f"ckpt_{recipe}.pt"
-    ckpt_s = _median_time(lambda: torch.save({"state_dict": module.state_dict(), "optimizer_states": [
+    ckpt_s = median_seconds(lambda: torch.save({"state_dict": module.state_dict(), "optimizer_states": [
         opt.state_dict(), opt_d.state_dict()]}, ck), 2)
     sup, adv = int(cfg.phases.supervised_epochs), int(cfg.phases.adversarial_epochs)
     n_steps = len(batches)

@@ -15,7 +15,6 @@ import argparse
 import json
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,15 +27,10 @@ NETS = [("unet", "resnet18", 256), ("unetplusplus", "resnet34", 512)]
 
 
 def timeit(fn, x, repeats: int) -> float:
-    """Median seconds of ``fn(x)``; every backend returns a NumPy array, so GPU work is finished."""
-    fn(x)
-    fn(x)
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn(x)
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
+    """Median seconds of ``fn(x)`` after two warm-up calls; every backend returns a NumPy array, so GPU work is finished."""
+    from advseg.report.benchmark import median_seconds
+
+    return median_seconds(lambda: fn(x), repeats, warmup=2)
 
 
 def export_onnx(model: torch.nn.Module, size: int, work: Path) -> Path:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import statistics
 import time
 from contextlib import nullcontext
 from pathlib import Path
@@ -26,7 +27,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from advseg.losses import discriminator_loss, generator_adversarial_loss
 from advseg.models import build_generator
-from advseg.report.benchmark import produced_by, provenance, write_report
+from advseg.report.benchmark import median_seconds, produced_by, provenance, timed_calls, write_report
 from advseg.training.module import AdvSegModule
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -103,46 +104,37 @@ def bare_step_times(cfg: dict, batch: dict, steps: int, phase: str, device: str,
     lam = module.lambda_adv
     sync = _sync(device)
     amp = torch.autocast(device_type=device, dtype=torch.bfloat16) if precision == "bf16" else nullcontext()
-    times = []
-    for _ in range(steps):
-        sync()
-        t = time.perf_counter()
+    def step() -> None:
         if phase == "supervised":
             with amp:
                 total, _ = seg(g(x), y)
             opt_sup.zero_grad(set_to_none=True)
             total.backward()
             opt_sup.step()
-        else:
-            for p in d.parameters():
-                p.requires_grad_(False)
-            with amp:
-                logits = g(x)
-                s, _ = seg(logits, y)
-                total = s + lam * generator_adversarial_loss(d(torch.sigmoid(logits)))
-            opt_g.zero_grad(set_to_none=True)
-            total.backward()
-            opt_g.step()
-            for p in d.parameters():
-                p.requires_grad_(True)
-            probs = torch.sigmoid(logits).detach()
-            with amp:
-                dl = discriminator_loss(d(y), d(probs))
-            opt_d.zero_grad(set_to_none=True)
-            dl.backward()
-            opt_d.step()
-        sync()
-        times.append(time.perf_counter() - t)
-    return times
+            return
+        for p in d.parameters():
+            p.requires_grad_(False)
+        with amp:
+            logits = g(x)
+            s, _ = seg(logits, y)
+            total = s + lam * generator_adversarial_loss(d(torch.sigmoid(logits)))
+        opt_g.zero_grad(set_to_none=True)
+        total.backward()
+        opt_g.step()
+        for p in d.parameters():
+            p.requires_grad_(True)
+        probs = torch.sigmoid(logits).detach()
+        with amp:
+            dl = discriminator_loss(d(y), d(probs))
+        opt_d.zero_grad(set_to_none=True)
+        dl.backward()
+        opt_d.step()
+
+    return timed_calls(step, steps, sync=sync)[1]
 
 
 def _sync(device: str):
     return torch.cuda.synchronize if device == "cuda" else (lambda: None)
-
-
-def _median(v: list[float], skip: int) -> float:
-    v = sorted(v[skip:]) or sorted(v)
-    return v[len(v) // 2]
 
 
 def throughput(arch: str, encoder: str, size: int, batch: int, device: str, precision: str, channels_last: bool,
@@ -155,28 +147,24 @@ def throughput(arch: str, encoder: str, size: int, batch: int, device: str, prec
     opt = torch.optim.Adam(g.parameters(), 1e-4)
     amp = torch.autocast(device_type=device, dtype=torch.bfloat16) if precision == "bf16" else nullcontext()
     sync = _sync(device)
-    train_t, infer_t = [], []
-    for _ in range(steps):
-        sync()
-        t = time.perf_counter()
+    skip = min(2, steps - 1)
+
+    def train_step() -> None:
         with amp:
             loss = torch.sigmoid(g(x)).mean()
         opt.zero_grad()
         loss.backward()
         opt.step()
-        sync()
-        train_t.append(time.perf_counter() - t)
+
+    train_s = median_seconds(train_step, steps - skip, warmup=skip, sync=sync)
     g.eval()
-    with torch.inference_mode():
-        for _ in range(steps):
-            sync()
-            t = time.perf_counter()
-            with amp:
-                g(x)
-            sync()
-            infer_t.append(time.perf_counter() - t)
-    skip = min(2, steps - 1)
-    return {"train_images_per_s": batch / _median(train_t, skip), "infer_images_per_s": batch / _median(infer_t, skip)}
+
+    def infer() -> None:
+        with torch.inference_mode(), amp:
+            g(x)
+
+    infer_s = median_seconds(infer, steps - skip, warmup=skip, sync=sync)
+    return {"train_images_per_s": batch / train_s, "infer_images_per_s": batch / infer_s}
 
 
 def latency_ms(arch: str, encoder: str, size: int, device: str, precision: str, channels_last: bool, n: int) -> float:
@@ -186,16 +174,13 @@ def latency_ms(arch: str, encoder: str, size: int, device: str, precision: str, 
         g, x = g.to(memory_format=torch.channels_last), x.to(memory_format=torch.channels_last)
     amp = torch.autocast(device_type=device, dtype=torch.bfloat16) if precision == "bf16" else nullcontext()
     sync = _sync(device)
-    ts = []
-    with torch.inference_mode():
-        for _ in range(n):
-            sync()
-            t = time.perf_counter()
-            with amp:
-                g(x)
-            sync()
-            ts.append(time.perf_counter() - t)
-    return 1000 * _median(ts, min(5, n - 1))
+    skip = min(5, n - 1)
+
+    def infer() -> None:
+        with torch.inference_mode(), amp:
+            g(x)
+
+    return 1000 * median_seconds(infer, n - skip, warmup=skip, sync=sync)
 
 
 def main() -> None:
@@ -228,7 +213,7 @@ def main() -> None:
         for _ in range(2):
             bt += bare_step_times(cfg, batch, args.steps, phase, dev, args.precision)[skip:]
             lt += lightning_step_times(cfg, batch, args.steps, phase, dev, args.precision)[skip:]
-        lm, bm = _median(lt, 0), _median(bt, 0)
+        lm, bm = statistics.median(lt), statistics.median(bt)
         res["overhead"][phase] = {"lightning_step_s": lm, "bare_step_s": bm, "ratio": lm / bm}
     res["throughput"] = {}
     for arch in ARCHS:

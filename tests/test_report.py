@@ -452,3 +452,24 @@ def test_rank_scores_put_a_learned_needle_above_the_background_and_the_complemen
                            "--gains", "1", "0", "--out", str(out)], capture_output=True, text=True)
     assert proc.returncode == 2 and "--gains" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_timed_calls_and_median_seconds_time_each_call_after_the_warm_up(monkeypatch):
+    """The benchmarks' one timer: the warm-up calls are timed together and left out of the median, and the
+    sync hook runs before every clock read (a GPU's queued work counts in the call that queued it)."""
+    from advseg.report import benchmark
+
+    clock, events = [0.0], []
+    monkeypatch.setattr(benchmark.time, "perf_counter", lambda: events.append("clock") or clock[0])
+    durations = iter([5.0, 7.0, 1.0, 3.0, 2.0])
+
+    def fn():
+        clock[0] += next(durations)
+
+    warm, times = benchmark.timed_calls(fn, 3, warmup=2, sync=lambda: events.append("sync"))
+    assert warm == 12.0 and times == [1.0, 3.0, 2.0]
+    assert events[:3] == ["sync", "clock", "sync"] and events.count("sync") == 5
+    durations = iter([9.0, 4.0, 1.0, 6.0])
+    assert benchmark.median_seconds(fn, 3) == 4.0  # 9 s is the warm-up
+    with pytest.raises(ValueError, match="n=0"):
+        benchmark.median_seconds(fn, 0)

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import os
 import shlex
+import statistics
 import sys
+import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from ..jsonio import write_json
 
@@ -68,3 +70,35 @@ def md_table(header: list[str], rows: list[list[Any]]) -> list[str]:
     out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return out
+
+
+def _no_sync() -> None:
+    return None
+
+
+def timed_calls(fn: Callable[[], Any], n: int, warmup: int = 0,
+                sync: Callable[[], Any] = _no_sync) -> tuple[float, list[float]]:
+    """Seconds of the first ``warmup`` calls of ``fn`` together, then the seconds of each of the next ``n``.
+
+    ``sync`` runs before each clock read (e.g. ``torch.cuda.synchronize``), so queued device work is counted
+    in the call that queued it."""
+    sync()
+    t0 = time.perf_counter()
+    for _ in range(warmup):
+        fn()
+    sync()
+    warm = time.perf_counter() - t0
+    times = []
+    for _ in range(n):
+        t = time.perf_counter()
+        fn()
+        sync()
+        times.append(time.perf_counter() - t)
+    return warm, times
+
+
+def median_seconds(fn: Callable[[], Any], n: int, warmup: int = 1, sync: Callable[[], Any] = _no_sync) -> float:
+    """Median seconds of ``n`` calls of ``fn`` after ``warmup`` untimed ones (allocator, kernel and primitive caches)."""
+    if n < 1:
+        raise ValueError(f"n={n}: at least one timed call is needed")
+    return statistics.median(timed_calls(fn, n, warmup, sync)[1])
