@@ -11,6 +11,10 @@ Recipes:
   quickstart-d4+dr  quickstart-d4 with augment=domain (the sim-to-real randomisation: gain, TGC, gamma, dynamic
                  range, speckle size, screen-capture look), chosen after rank.md found the real needle seen once
                  its frames' contrast is doubled (a screen: seed 0 only)
+  quickstart-d4+clahe, +depthgain, +clahe+depthgain, +depthgain+neg, +thin  the input normalisation, a random
+                 gain versus depth, both, the gain with mined real negatives, 18G-25G needles (see RECIPES)
+  quickstart-d4+plain  quickstart-d4 with needles that cast almost no shadow and little comet tail, as on the
+                 recording (sim.needle.shadow_factor=[0.85,1], sim.needle.reverb_ratio=[0,0.25])
   quickstart+real  the same with composites rendered like the real recording (speckle-sized PSF, gaps, 3 blends)
   quickstart+real+neg  the same, a quarter of every epoch real needle-free frames (the training sources'
                  train files, empty masks), drawn by hard-negative mining (data.mix mine: true), and
@@ -100,6 +104,12 @@ RECIPES = {
     # composite frames, simulated into its own folder: the real shaft's echo is about 1 px at 128 px
     "quickstart-d4+thin": [*D4, "sim.needle.gauge=[18,25]",
                            "data.root=${paths.data_dir}/quickstart-d4-thin-seed${data.simulate.seed}"],
+    # quickstart-d4 with needles that cast almost no shadow and little comet tail (shadow factor 0.85-1 instead of
+    # 0.3-0.7, reverberation ratio 0-0.25 instead of 0.3-0.6), simulated and composite frames, its own folder: on the
+    # recording the tissue under the real shaft is unshadowed and has no tail, while the bright oblique interface
+    # the models mark has a dark band beneath it
+    "quickstart-d4+plain": [*D4, "sim.needle.shadow_factor=[0.85,1.0]", "sim.needle.reverb_ratio=[0.0,0.25]",
+                            "data.root=${paths.data_dir}/quickstart-d4-plain-seed${data.simulate.seed}"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
