@@ -15,6 +15,7 @@ Recipes:
                  gain versus depth, both, the gain with mined real negatives, 18G-25G needles (see RECIPES)
   quickstart-d4+plain  quickstart-d4 with needles that cast almost no shadow and little comet tail, as on the
                  recording (sim.needle.shadow_factor=[0.85,1], sim.needle.reverb_ratio=[0,0.25])
+  quickstart-d4+plain+faint+thin  +plain with thinner (18G-25G), fainter (-30..0 dB) needles and a dim tip
   quickstart+real  the same with composites rendered like the real recording (speckle-sized PSF, gaps, 3 blends)
   quickstart+real+neg  the same, a quarter of every epoch real needle-free frames (the training sources'
                  train files, empty masks), drawn by hard-negative mining (data.mix mine: true), and
@@ -110,6 +111,14 @@ RECIPES = {
     # the models mark has a dark band beneath it
     "quickstart-d4+plain": [*D4, "sim.needle.shadow_factor=[0.85,1.0]", "sim.needle.reverb_ratio=[0.0,0.25]",
                             "data.root=${paths.data_dir}/quickstart-d4-plain-seed${data.simulate.seed}"],
+    # +plain with every other way the composites' needle differs from the real one at 128 px at once: thinner
+    # (+thin's 18G-25G), fainter (+faint's -30..0 dB) and without the bright bulb at the tip (tip echo 5-20
+    # instead of 20-50): each alone left (d) at 0; at 128 px the composites show a thick glowing rod, the recording
+    # a faint thin line
+    "quickstart-d4+plain+faint+thin": [*D4, "sim.needle.shadow_factor=[0.85,1.0]", "sim.needle.reverb_ratio=[0.0,0.25]",
+                                       "sim.background.needle_gain_db=[-30,0]", "sim.needle.gauge=[18,25]",
+                                       "sim.needle.tip_amplitude=[5.0,20.0]",
+                                       "data.root=${paths.data_dir}/quickstart-d4-plain-faint-thin-seed${data.simulate.seed}"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
