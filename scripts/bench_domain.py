@@ -16,6 +16,7 @@ Recipes:
   quickstart-d4+plain  quickstart-d4 with needles that cast almost no shadow and little comet tail, as on the
                  recording (sim.needle.shadow_factor=[0.85,1], sim.needle.reverb_ratio=[0,0.25])
   quickstart-d4+plain+faint+thin  +plain with thinner (18G-25G), fainter (-30..0 dB) needles and a dim tip
+  quickstart-d4+plain+faint+thin+neg  the same frames with +neg's mined real negatives and batch Dice
   quickstart+real  the same with composites rendered like the real recording (speckle-sized PSF, gaps, 3 blends)
   quickstart+real+neg  the same, a quarter of every epoch real needle-free frames (the training sources'
                  train files, empty masks), drawn by hard-negative mining (data.mix mine: true), and
@@ -119,6 +120,13 @@ RECIPES = {
                                        "sim.background.needle_gain_db=[-30,0]", "sim.needle.gauge=[18,25]",
                                        "sim.needle.tip_amplitude=[5.0,20.0]",
                                        "data.root=${paths.data_dir}/quickstart-d4-plain-faint-thin-seed${data.simulate.seed}"],
+    # the same frames with +neg's mined real needle-free frames and batch Dice: rank.md found +plain+faint+thin
+    # lifting the real shaft to the threshold at a gain of 1.4 together with the real tissue lines, which the mined
+    # negatives are the one measured way to lower
+    "quickstart-d4+plain+faint+thin+neg": [*D4, "sim.needle.shadow_factor=[0.85,1.0]", "sim.needle.reverb_ratio=[0.0,0.25]",
+                                           "sim.background.needle_gain_db=[-30,0]", "sim.needle.gauge=[18,25]",
+                                           "sim.needle.tip_amplitude=[5.0,20.0]", "loss.terms.dice.reduction=batch",
+                                           "data.root=${paths.data_dir}/quickstart-d4-plain-faint-thin-seed${data.simulate.seed}"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
                         "data.root=${paths.data_dir}/quickstart-real-seed${data.simulate.seed}"],
