@@ -81,6 +81,10 @@ LIGHT = [*LIGHT_NETWORK, "loss.terms.bce.weight=0.0"]
 # and the contextual loss on 4x-pooled masks.
 D4 = ["experiment=quickstart", "generator.encoder_depth=4", "generator.decoder_channels=[32,16,8,8]",
       "loss.terms.contextual.downsample=4", "data.simulate.frames_per_sweep=12", "loss.terms.bce.weight=1.0"]
+# The composite needle made more like the recording's (benchmarks/domain.md): almost no shadow or comet tail (PLAIN),
+# and also thinner, fainter and with a dim tip (LIKE_REAL)
+PLAIN = ["sim.needle.shadow_factor=[0.85,1.0]", "sim.needle.reverb_ratio=[0.0,0.25]"]
+LIKE_REAL = [*PLAIN, "sim.background.needle_gain_db=[-30,0]", "sim.needle.gauge=[18,25]", "sim.needle.tip_amplitude=[5.0,20.0]"]
 RECIPES = {
     "quickstart": QUICKSTART,
     "quickstart-light": LIGHT,  # its own data folder: sim.yaml's data.root names the frames per sweep
@@ -110,22 +114,17 @@ RECIPES = {
     # 0.3-0.7, reverberation ratio 0-0.25 instead of 0.3-0.6), simulated and composite frames, its own folder: on the
     # recording the tissue under the real shaft is unshadowed and has no tail, while the bright oblique interface
     # the models mark has a dark band beneath it
-    "quickstart-d4+plain": [*D4, "sim.needle.shadow_factor=[0.85,1.0]", "sim.needle.reverb_ratio=[0.0,0.25]",
-                            "data.root=${paths.data_dir}/quickstart-d4-plain-seed${data.simulate.seed}"],
+    "quickstart-d4+plain": [*D4, *PLAIN, "data.root=${paths.data_dir}/quickstart-d4-plain-seed${data.simulate.seed}"],
     # +plain with every other way the composites' needle differs from the real one at 128 px at once: thinner
     # (+thin's 18G-25G), fainter (+faint's -30..0 dB) and without the bright bulb at the tip (tip echo 5-20
     # instead of 20-50): each alone left (d) at 0; at 128 px the composites show a thick glowing rod, the recording
     # a faint thin line
-    "quickstart-d4+plain+faint+thin": [*D4, "sim.needle.shadow_factor=[0.85,1.0]", "sim.needle.reverb_ratio=[0.0,0.25]",
-                                       "sim.background.needle_gain_db=[-30,0]", "sim.needle.gauge=[18,25]",
-                                       "sim.needle.tip_amplitude=[5.0,20.0]",
+    "quickstart-d4+plain+faint+thin": [*D4, *LIKE_REAL,
                                        "data.root=${paths.data_dir}/quickstart-d4-plain-faint-thin-seed${data.simulate.seed}"],
     # the same frames with +neg's mined real needle-free frames and batch Dice: rank.md found +plain+faint+thin
     # lifting the real shaft to the threshold at a gain of 1.4 together with the real tissue lines, which the mined
     # negatives are the one measured way to lower
-    "quickstart-d4+plain+faint+thin+neg": [*D4, "sim.needle.shadow_factor=[0.85,1.0]", "sim.needle.reverb_ratio=[0.0,0.25]",
-                                           "sim.background.needle_gain_db=[-30,0]", "sim.needle.gauge=[18,25]",
-                                           "sim.needle.tip_amplitude=[5.0,20.0]", "loss.terms.dice.reduction=batch",
+    "quickstart-d4+plain+faint+thin+neg": [*D4, *LIKE_REAL, "loss.terms.dice.reduction=batch",
                                            "data.root=${paths.data_dir}/quickstart-d4-plain-faint-thin-seed${data.simulate.seed}"],
     # the quickstart with realistic composites (benchmarks/realism.md), simulated into its own folder
     "quickstart+real": [*QUICKSTART, *REALISTIC,
