@@ -81,3 +81,14 @@ def test_a_verb_composes_its_config_once_and_runs_as_a_hydra_job(tmp_path, monke
     with pytest.raises(SystemExit) as stop:
         main("predict", "advseg_test_job:job")
     assert stop.value.code == 2 and len(loads) == 1 and not (tmp_path / "b").exists()
+
+
+def test_hydra_flags_still_reach_hydra_and_name_the_verb():
+    """``--help`` and ``--cfg`` go to Hydra's own ``main``; its job (and help) is named after the verb."""
+    env = {**os.environ, "NO_ALBUMENTATIONS_UPDATE": "1"}
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "predict.py"), "--help"], capture_output=True,
+                         text=True, env=env, timeout=120)
+    assert out.returncode == 0 and out.stdout.startswith("predict is powered by Hydra."), out.stdout[:200]
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "predict.py"), "--cfg", "hydra", "src=clip.mp4"],
+                         capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0 and "name: predict" in out.stdout and "- src=clip.mp4" in out.stdout, out.stdout[-400:]

@@ -197,4 +197,5 @@ def main(config_name: str, target: str) -> None:
     def _main(cfg):
         return run_verb(target, cfg)
 
+    _main.__wrapped__.__module__ = config_name  # Hydra names the job (and its --help) after this module: the verb
     _main()
