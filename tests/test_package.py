@@ -81,6 +81,10 @@ def test_a_verb_composes_its_config_once_and_runs_as_a_hydra_job(tmp_path, monke
     with pytest.raises(SystemExit) as stop:
         main("predict", "advseg_test_job:job")
     assert stop.value.code == 2 and len(loads) == 1 and not (tmp_path / "b").exists()
+    # and Hydra's global state was cleared on that way out: the next command runs in the same process
+    monkeypatch.setattr(sys, "argv", ["predict.py", "src=again.mp4", f"paths.output_dir={out}"])
+    main("predict", "advseg_test_job:job")
+    assert seen["src"] == "again.mp4"
 
 
 def test_hydra_flags_still_reach_hydra_and_name_the_verb():

@@ -63,7 +63,6 @@ def compose_run(config_name: str, overrides: list[str]) -> tuple[Any, Any]:
         cause = e.__cause__ or e.__context__
         detail = f": {one_line(cause).split(' full_key:')[0]}" if cause is not None and str(cause) not in str(e) else ""
         msg = (one_line(e) + detail).replace(" Set the environment variable HYDRA_FULL_ERROR=1 for a complete stack trace.", "")
-        _clear_hydra()
         print(f"error: {msg}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
     return app, cfg
@@ -80,7 +79,6 @@ def precheck(config_name: str, cfg: Any) -> list[Path]:
         try:
             getattr(importlib.import_module(module), name)(cfg)
         except ValueError as e:  # ConfigError: the key and the value
-            _clear_hydra()
             print(f"error: {one_line(e)}", file=sys.stderr)
             sys.exit(EXIT_BAD_INPUT)
     try:
@@ -91,7 +89,6 @@ def precheck(config_name: str, cfg: Any) -> list[Path]:
         return []
     problem = _cannot_create(out)
     if problem:
-        _clear_hydra()
         print(f"error: paths.output_dir={out}: cannot be created ({problem})", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
     return missing_folders(out)
@@ -164,18 +161,15 @@ def run_composed(app: Any, config_name: str, cfg: Any, target: str, missing: lis
     from hydra.core.utils import configure_log, run_job
     from hydra.types import HydraContext, RunMode
 
-    try:
-        configure_log(cfg.hydra.hydra_logging, cfg.hydra.verbose)
-        cfg.hydra.mode = RunMode.RUN
-        callbacks = Callbacks(cfg)
-        callbacks.on_run_start(config=cfg, config_name=config_name)
-        ret = run_job(hydra_context=HydraContext(config_loader=app.config_loader, callbacks=callbacks),
-                      task_function=lambda task_cfg: run_verb(target, task_cfg, made_by_hydra(missing)),
-                      config=cfg, job_dir_key="hydra.run.dir", job_subdir_key=None)
-        callbacks.on_run_end(config=cfg, config_name=config_name, job_return=ret)
-        return ret.return_value  # raises the verb's exception, as Hydra's main does
-    finally:
-        _clear_hydra()
+    configure_log(cfg.hydra.hydra_logging, cfg.hydra.verbose)
+    cfg.hydra.mode = RunMode.RUN
+    callbacks = Callbacks(cfg)
+    callbacks.on_run_start(config=cfg, config_name=config_name)
+    ret = run_job(hydra_context=HydraContext(config_loader=app.config_loader, callbacks=callbacks),
+                  task_function=lambda task_cfg: run_verb(target, task_cfg, made_by_hydra(missing)),
+                  config=cfg, job_dir_key="hydra.run.dir", job_subdir_key=None)
+    callbacks.on_run_end(config=cfg, config_name=config_name, job_return=ret)
+    return ret.return_value  # raises the verb's exception, as Hydra's main does
 
 
 def main(config_name: str, target: str) -> None:
@@ -185,11 +179,13 @@ def main(config_name: str, target: str) -> None:
     if not any(a.startswith("-") for a in args):
         from hydra.types import RunMode
 
-        app, cfg = compose_run(config_name, args)
-        if cfg.hydra.mode != RunMode.MULTIRUN:
-            run_composed(app, config_name, cfg, target, precheck(config_name, cfg))
-            return
-        _clear_hydra()  # a config that asks for a multirun: Hydra's own sweep
+        try:  # Hydra's global state is cleared on every way out (exit 2 included), so main can run again in-process
+            app, cfg = compose_run(config_name, args)
+            if cfg.hydra.mode != RunMode.MULTIRUN:  # a config that asks for a multirun gets Hydra's own sweep
+                run_composed(app, config_name, cfg, target, precheck(config_name, cfg))
+                return
+        finally:
+            _clear_hydra()
 
     import hydra
 
